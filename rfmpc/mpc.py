@@ -1,0 +1,229 @@
+"""RF-MPC: the representation-free MPC of Ding et al. (T-RO 2021), one update per control tick.
+
+Per tick: linearize the SRB dynamics (eq. 26) about the operating point (scheme 2, default) or
+about the reference (scheme 1), condense the QP of eqs. 27-39, solve it with a persistent solver,
+and return the first-step forces. The operating-point force u_op becomes the applied force only
+after a successful solve; a failed or infeasible solve never raises and never touches u_op.
+Fallback on failure (documented contract): hold u_op on legs in stance now (legs that had no held
+force get their reference force u_d), zero on swing legs.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfmpc import so3
+from rfmpc.config import Linearization, MPCConfig
+from rfmpc.errors import ShapeError
+from rfmpc.linearize import chart_transition, discrete_affine
+from rfmpc.qp import CondensedQP, CondensedQPBuilder
+from rfmpc.reference import HorizonReference
+from rfmpc.robot import GRAVITY_MPS2, PANTHER, RobotParams
+from rfmpc.solvers import QPSolver, QPStatus, make_solver
+from rfmpc.srb import BodyState
+
+
+@dataclass(frozen=True)
+class MPCResult:
+    """One MPC update.
+
+    Attributes:
+        status: solver outcome; ``ok`` is True only for a solved problem.
+        forces_world: (4, 3) forces to apply now in {S} [N] (the fallback when not ok); finite.
+        planned_forces_world: (N, 4, 3) the optimal force plan (the fallback repeated when not ok).
+        predicted_states: (N, 12) predicted x_1..x_N in the MPC coordinates (NaN-free; zeros when
+            not ok), with xi relative to ``chart_rotations``.
+        chart_rotations: (N, 3, 3) the rotation each predicted xi_k is expressed about.
+        iterations: solver iterations (-1 where the backend does not say).
+        solve_time_s: time in the QP solver [s]; total_time_s: linearize + build + solve [s].
+    """
+
+    status: QPStatus
+    forces_world: np.ndarray
+    planned_forces_world: np.ndarray
+    predicted_states: np.ndarray
+    chart_rotations: np.ndarray
+    iterations: int
+    solve_time_s: float
+    total_time_s: float
+
+    @property
+    def ok(self) -> bool:
+        """True when the QP was solved and the forces are its optimum."""
+        return self.status is QPStatus.SOLVED
+
+    def predicted_rotations(self) -> np.ndarray:
+        """(N, 3, 3) predicted R_k = R_chart,k (I + hat(xi_k)) (eq. 5): not exactly on SO(3)."""
+        xi = self.predicted_states[:, 6:9]
+        return np.stack([r @ (np.eye(3) + so3.hat(x)) for r, x in zip(self.chart_rotations, xi)])
+
+
+def _check_array(name: str, value: np.ndarray, shape: tuple[int, ...]) -> None:
+    if value.shape != shape:
+        raise ShapeError(f"{name} must have shape {shape}, got {value.shape}")
+
+
+class RFMPC:
+    """The RF-MPC controller: holds the operating-point force u_op, the QP builder and the solver.
+
+    Args:
+        config: horizon, weights and constraints (e.g. :data:`rfmpc.config.SIM_TROT_WALK`).
+        robot: mass and inertia of the SRB model.
+        solver: "proxsuite" (persistent, warm-started; default) or any qpsolvers solver name,
+            or a solver object.
+    """
+
+    def __init__(self, config: MPCConfig, robot: RobotParams = PANTHER, solver: str | QPSolver = "proxsuite"):
+        self.config = config
+        self.robot = robot
+        self.solver = make_solver(solver) if isinstance(solver, str) else solver
+        self._builder = CondensedQPBuilder(config)
+        self._u_op = np.zeros((4, 3))
+        self.reset()
+
+    @property
+    def u_op(self) -> np.ndarray:
+        """(4, 3) operating-point forces in {S} [N] (a copy)."""
+        return self._u_op.copy()
+
+    def reset(self, u_op: np.ndarray | None = None) -> None:
+        """Set u_op (default: the weight shared by four legs, M g / 4 each, vertical)."""
+        if u_op is None:
+            self._u_op[:] = 0.0
+            self._u_op[:, 2] = 0.25 * self.robot.mass_kg * GRAVITY_MPS2
+        else:
+            u_op = np.asarray(u_op, dtype=float)
+            _check_array("u_op", u_op, (4, 3))
+            if not np.isfinite(u_op).all():
+                raise ShapeError("u_op must be finite")
+            self._u_op[:] = u_op
+
+    def _check_inputs(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> None:
+        n = self.config.horizon
+        _check_array("p_feet_world", p_feet_world, (4, 3))
+        _check_array("reference.forces_world", reference.forces_world, (n, 4, 3))
+        _check_array("reference.contact", reference.contact, (n, 4))
+        _check_array("reference.R_world_from_body", reference.R_world_from_body, (n + 1, 3, 3))
+        for name in ("p_com_world", "v_com_world", "omega_body"):
+            _check_array(f"reference.{name}", getattr(reference, name), (n + 1, 3))
+        _check_array("state.R_world_from_body", state.R_world_from_body, (3, 3))
+
+    def _inputs_finite(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> bool:
+        return bool(
+            state.is_finite()
+            and np.isfinite(p_feet_world).all()
+            and np.isfinite(reference.p_com_world).all()
+            and np.isfinite(reference.v_com_world).all()
+            and np.isfinite(reference.R_world_from_body).all()
+            and np.isfinite(reference.omega_body).all()
+            and np.isfinite(reference.forces_world).all()
+        )
+
+    def update(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> MPCResult:
+        """One MPC tick. Shapes are checked (ShapeError); non-finite values give INVALID_INPUT."""
+        start = time.perf_counter()
+        self._check_inputs(state, p_feet_world, reference)
+        if not self._inputs_finite(state, p_feet_world, reference):
+            return self._fallback(reference, QPStatus.INVALID_INPUT, 0.0, -1, start)
+        if self.config.linearization is Linearization.OPERATING_POINT:
+            qp, charts = self._build_operating_point(state, p_feet_world, reference)
+        else:
+            qp, charts = self._build_reference(state, p_feet_world, reference)
+        output = self.solver.solve(qp)
+        if output.x is None or not np.isfinite(qp.H).all():
+            return self._fallback(reference, output.status, output.solve_time_s, output.iterations, start)
+        plan = qp.plan(output.x, self.config.horizon)
+        self._u_op[:] = plan[0]
+        return MPCResult(
+            status=QPStatus.SOLVED,
+            forces_world=plan[0].copy(),
+            planned_forces_world=plan,
+            predicted_states=qp.predicted_states(output.x),
+            chart_rotations=charts,
+            iterations=output.iterations,
+            solve_time_s=output.solve_time_s,
+            total_time_s=time.perf_counter() - start,
+        )
+
+    def _targets(self, reference: HorizonReference, xi_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = self.config.horizon
+        x_ref = np.empty((n, 12))
+        x_ref[:, 0:3] = reference.p_com_world[1:]
+        x_ref[:, 3:6] = reference.v_com_world[1:]
+        x_ref[:, 6:9] = xi_target
+        x_ref[:, 9:12] = reference.omega_body[1:]
+        fz_max = self.config.fz_max_factor * reference.forces_world[:, :, 2]
+        return x_ref, fz_max
+
+    def _build_operating_point(
+        self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference
+    ) -> tuple[CondensedQP, np.ndarray]:
+        """Scheme 2: one model about (R, omega, p, u_op); cost error log(R_d^T R_op) + xi (eq. 32)."""
+        robot, config = self.robot, self.config
+        r_op = state.R_world_from_body
+        a, b, d = discrete_affine(
+            r_op, state.omega_body, state.p_com_world, self._u_op, p_feet_world,
+            robot.mass_kg, robot.inertia_matrix, config.dt_pred_s,
+        )  # fmt: skip
+        c = d - b @ self._u_op.reshape(-1)
+        x0 = np.concatenate([state.p_com_world, state.v_com_world, np.zeros(3), state.omega_body])
+        xi_target = -np.stack([so3.log(rd.T @ r_op) for rd in reference.R_world_from_body[1:]])
+        x_ref, fz_max = self._targets(reference, xi_target)
+        active = self._builder.active_legs(reference.contact, fz_max)
+        u_ref = reference.forces_world.reshape(config.horizon, 12)
+        qp = self._builder.build(a, b, c, x0, x_ref, u_ref, active, fz_max)
+        return qp, np.broadcast_to(r_op, (config.horizon, 3, 3))
+
+    def _build_reference(
+        self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference
+    ) -> tuple[CondensedQP, np.ndarray]:
+        """Scheme 1: step k linearized about (R_d,k, omega_d,k, p_d,k, u_d,k), xi in the chart of R_d,k."""
+        robot, config = self.robot, self.config
+        n = config.horizon
+        a_seq = np.empty((n, 12, 12))
+        b_seq = np.empty((n, 12, 12))
+        c_seq = np.empty((n, 12))
+        rotations = reference.R_world_from_body
+        for k in range(n):
+            u_lin = reference.forces_world[k]
+            a, b, d = discrete_affine(
+                rotations[k], reference.omega_body[k], reference.p_com_world[k], u_lin, p_feet_world,
+                robot.mass_kg, robot.inertia_matrix, config.dt_pred_s,
+            )  # fmt: skip
+            e_t, offset = chart_transition(rotations[k], rotations[k + 1])
+            a[6:9] = e_t @ a[6:9]
+            b[6:9] = e_t @ b[6:9]
+            d[6:9] = e_t @ d[6:9] + offset
+            a_seq[k], b_seq[k] = a, b
+            c_seq[k] = d - b @ u_lin.reshape(-1)
+        xi0 = so3.log(rotations[0].T @ state.R_world_from_body)
+        x0 = np.concatenate([state.p_com_world, state.v_com_world, xi0, state.omega_body])
+        x_ref, fz_max = self._targets(reference, np.zeros((n, 3)))
+        active = self._builder.active_legs(reference.contact, fz_max)
+        u_ref = reference.forces_world.reshape(n, 12)
+        qp = self._builder.build(a_seq, b_seq, c_seq, x0, x_ref, u_ref, active, fz_max)
+        return qp, rotations[1:]
+
+    def _fallback(
+        self, reference: HorizonReference, status: QPStatus, solve_time: float, iterations: int, start: float
+    ) -> MPCResult:
+        n = self.config.horizon
+        contact_now = reference.contact[0]
+        held = np.where(np.abs(self._u_op).sum(axis=1, keepdims=True) > 0.0, self._u_op, 0.0)
+        desired = np.nan_to_num(reference.forces_world[0], nan=0.0, posinf=0.0, neginf=0.0)
+        has_force = np.abs(held).sum(axis=1) > 0.0
+        forces = np.where((contact_now & has_force)[:, None], held, 0.0)
+        forces = np.where((contact_now & ~has_force)[:, None], desired, forces)
+        return MPCResult(
+            status=status,
+            forces_world=forces,
+            planned_forces_world=np.broadcast_to(forces, (n, 4, 3)).copy(),
+            predicted_states=np.zeros((n, 12)),
+            chart_rotations=np.broadcast_to(np.eye(3), (n, 3, 3)),
+            iterations=iterations,
+            solve_time_s=solve_time,
+            total_time_s=time.perf_counter() - start,
+        )

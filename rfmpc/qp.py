@@ -1,0 +1,169 @@
+"""The MPC quadratic program of eqs. 27-39 in condensed form, swing-leg forces eliminated.
+
+Why condensed: with the states substituted out, the QP has only the stance-leg forces as
+variables (36-72 at N = 6 in a trot, versus 144 variables and 72 equalities in the sparse form
+of eq. 38) and a diagonal-free but small dense Hessian, which suits a persistent dense proxsuite
+solver. Measured on this project's 2-core machine (``python -m rfmpc.bench``): condensed build +
+dense proxsuite solve beats the sparse form solved by proxsuite's sparse backend or by Clarabel
+by a wide margin at N = 6 and N = 10; the condensing itself is N small matrix products.
+
+Why eliminate swing legs: a swing leg's normal force box 0 <= u_z <= 0 is degenerate and breaks
+active-set solvers (notes section 2.7); without its variables every solver sees a regular problem.
+
+Decision variable: the total stance-leg forces U = [u_k,i for stance (k, i)] in {S} [N], ordered
+by step then leg. The model is x_{k+1} = A_k x_k + B_k u_k + c_k, with the per-step affine models
+of scheme 1 or 2 written for total forces (c_k = d_k - B_k u_lin,k).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfmpc.config import ForceConstraint, MPCConfig
+
+NX = 12
+NU = 12
+INFINITE_BOUND = 1e20  # proxsuite and qpsolvers treat |bound| >= 1e20 as absent
+
+
+@dataclass(frozen=True)
+class CondensedQP:
+    """min 1/2 U^T H U + g^T U  s.t.  l <= C U <= u, with the data to recover the plan.
+
+    Attributes:
+        H: (n, n) Hessian; g: (n,) gradient; C: (m, n); l, u: (m,) bounds.
+        force_index: (n,) indices of the variables in the flattened (N*12,) force plan.
+        prediction: (12N, n) matrix and ``free_response`` (12N,) with X = prediction U + free_response,
+            X = [x_1; ...; x_N] the predicted MPC states.
+        n_stance: number of stance leg-steps (n = 3 n_stance); the solver cache key.
+    """
+
+    H: np.ndarray
+    g: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+    force_index: np.ndarray
+    prediction: np.ndarray
+    free_response: np.ndarray
+    n_stance: int
+
+    def plan(self, solution: np.ndarray, horizon: int) -> np.ndarray:
+        """(n,) solution -> (N, 4, 3) force plan, zero on eliminated (swing) leg-steps."""
+        forces = np.zeros(horizon * NU)
+        forces[self.force_index] = solution
+        return forces.reshape(horizon, 4, 3)
+
+    def predicted_states(self, solution: np.ndarray) -> np.ndarray:
+        """(n,) solution -> (N, 12) predicted MPC states x_1..x_N."""
+        return (self.prediction @ solution + self.free_response).reshape(-1, NX)
+
+
+class CondensedQPBuilder:
+    """Builds :class:`CondensedQP` tick after tick, caching what depends only on the config.
+
+    The stage weights gamma^k Q (terminal gamma^(N-1) Q_f) and gamma^k R (eq. 39) are fixed at
+    construction; the constraint matrix depends only on the number of stance leg-steps.
+    """
+
+    def __init__(self, config: MPCConfig) -> None:
+        n = config.horizon
+        self.config = config
+        decay = config.decay ** np.arange(n)
+        q = np.tile(config.q_array, (n, 1))
+        q[-1] = config.q_terminal_array
+        self._q_diag = (decay[:, None] * q).reshape(-1)
+        self._r_diag = (decay[:, None] * np.tile(config.r_array, (n, 4))).reshape(-1)
+        self._constraint_cache: dict[int, np.ndarray] = {}
+        self._work = np.zeros((NX, NU * n + 1))
+        self._prediction_full = np.zeros((NX * n, NU * n))
+        self._free = np.zeros(NX * n)
+        if config.force_constraint is ForceConstraint.PYRAMID:
+            mu = config.mu
+            self._leg_rows = np.array(
+                [[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu], [0.0, 0.0, 1.0]]
+            )
+        else:
+            self._leg_rows = np.eye(3)
+
+    def _constraint_matrix(self, n_stance: int) -> np.ndarray:
+        matrix = self._constraint_cache.get(n_stance)
+        if matrix is None:
+            matrix = np.kron(np.eye(n_stance), self._leg_rows)
+            self._constraint_cache[n_stance] = matrix
+        return matrix
+
+    def active_legs(self, contact: np.ndarray, fz_max: np.ndarray) -> np.ndarray:
+        """(N, 4) bool of leg-steps that get force variables: in stance with a non-empty u_z range."""
+        if self.config.force_constraint is ForceConstraint.BOX:
+            return contact
+        return contact & (fz_max > self.config.fz_min_N + 1e-9)
+
+    def build(
+        self,
+        A: np.ndarray,
+        B: np.ndarray,
+        c: np.ndarray,
+        x0: np.ndarray,
+        x_ref: np.ndarray,
+        u_ref: np.ndarray,
+        active: np.ndarray,
+        fz_max: np.ndarray,
+    ) -> CondensedQP:
+        """Condense and assemble the QP.
+
+        Args:
+            A, B, c: (12, 12), (12, 12), (12,) for one LTI model (scheme 2), or stacked
+                (N, 12, 12), (N, 12, 12), (N, 12) for an LTV model (scheme 1, EA-MPC).
+            x0: (12,) initial MPC state.
+            x_ref: (N, 12) targets for x_1..x_N (orientation entries already hold the affine
+                error offset, eq. 32).
+            u_ref: (N, 12) desired forces u_d (eq. 34).
+            active: (N, 4) bool from :meth:`active_legs`.
+            fz_max: (N, 4) upper normal-force bound [N] (pyramid mode).
+        """
+        n = self.config.horizon
+        ltv = A.ndim == 3
+        work = self._work
+        work[:] = 0.0
+        work[:, -1] = x0
+        prediction, free = self._prediction_full, self._free
+        for k in range(n):
+            a_k, b_k, c_k = (A[k], B[k], c[k]) if ltv else (A, B, c)
+            work[:] = a_k @ work
+            work[:, NU * k : NU * (k + 1)] = b_k
+            work[:, -1] += c_k
+            prediction[NX * k : NX * (k + 1)] = work[:, :-1]
+            free[NX * k : NX * (k + 1)] = work[:, -1]
+        force_index = np.flatnonzero(np.repeat(active.reshape(-1), 3))
+        s = prediction[:, force_index]
+        weighted = s * self._q_diag[:, None]
+        r = self._r_diag[force_index]
+        hessian = s.T @ weighted
+        hessian[np.diag_indices_from(hessian)] += r
+        gradient = weighted.T @ (free - x_ref.reshape(-1)) - r * u_ref.reshape(-1)[force_index]
+        n_stance = force_index.size // 3
+        lower, upper = self._bounds(active, fz_max, n_stance)
+        return CondensedQP(
+            H=hessian,
+            g=gradient,
+            C=self._constraint_matrix(n_stance),
+            l=lower,
+            u=upper,
+            force_index=force_index,
+            prediction=s,
+            free_response=free.copy(),
+            n_stance=n_stance,
+        )
+
+    def _bounds(self, active: np.ndarray, fz_max: np.ndarray, n_stance: int) -> tuple[np.ndarray, np.ndarray]:
+        if self.config.force_constraint is ForceConstraint.BOX:
+            box = self.config.force_box_N
+            return np.full(3 * n_stance, -box), np.full(3 * n_stance, box)
+        lower = np.full((n_stance, 5), -INFINITE_BOUND)
+        upper = np.zeros((n_stance, 5))
+        lower[:, 4] = self.config.fz_min_N
+        upper[:, 4] = fz_max[active]
+        return lower.reshape(-1), upper.reshape(-1)

@@ -1,0 +1,188 @@
+"""Reference trajectories over the MPC horizon: the data the QP tracks (paper Sec. III-F).
+
+:class:`HorizonReference` samples the desired state at t + k T_pred, k = 0..N (k = 0 is "now",
+used by scheme 1 as its first linearization chart; k >= 1 are the costed states x_1..x_N), and the
+desired forces and contacts at k = 0..N-1 (the force u_k acts over [t_k, t_k+1)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfmpc import so3
+from rfmpc.errors import ConfigError
+from rfmpc.robot import GRAVITY_MPS2, RobotParams
+
+
+@dataclass(frozen=True)
+class HorizonReference:
+    """Desired trajectory over one MPC horizon of N steps.
+
+    Attributes:
+        p_com_world: (N+1, 3) desired CoM positions in {S} [m].
+        v_com_world: (N+1, 3) desired CoM velocities in {S} [m/s].
+        R_world_from_body: (N+1, 3, 3) desired orientations.
+        omega_body: (N+1, 3) desired body angular velocities [rad/s].
+        forces_world: (N, 4, 3) desired ground-reaction forces u_d in {S} [N].
+        contact: (N, 4) bool, legs in stance at each step (the contact schedule).
+    """
+
+    p_com_world: np.ndarray
+    v_com_world: np.ndarray
+    R_world_from_body: np.ndarray
+    omega_body: np.ndarray
+    forces_world: np.ndarray
+    contact: np.ndarray
+
+    @property
+    def horizon(self) -> int:
+        """Number of prediction steps N."""
+        return self.forces_world.shape[0]
+
+
+def weight_sharing_forces(contact: np.ndarray, mass_kg: float) -> np.ndarray:
+    """Eq. 46: each stance leg carries M g / (number of stance legs); (N, 4) bool -> (N, 4, 3) [N]."""
+    n_stance = contact.sum(axis=1, keepdims=True)
+    forces = np.zeros((*contact.shape, 3))
+    forces[..., 2] = np.where(contact, mass_kg * GRAVITY_MPS2 / np.maximum(n_stance, 1), 0.0)
+    return forces
+
+
+def pose_reference(
+    p_com_world: np.ndarray, R_world_from_body: np.ndarray, contact: np.ndarray, robot: RobotParams
+) -> HorizonReference:
+    """A constant pose held still (paper III-A, Fig. 3): (3,) position, (3, 3) rotation, (N, 4) contacts."""
+    n = contact.shape[0]
+    return HorizonReference(
+        p_com_world=np.tile(np.asarray(p_com_world, dtype=float), (n + 1, 1)),
+        v_com_world=np.zeros((n + 1, 3)),
+        R_world_from_body=np.tile(np.asarray(R_world_from_body, dtype=float), (n + 1, 1, 1)),
+        omega_body=np.zeros((n + 1, 3)),
+        forces_world=weight_sharing_forces(contact, robot.mass_kg),
+        contact=np.asarray(contact, dtype=bool),
+    )
+
+
+@dataclass(frozen=True)
+class PlanarCommand:
+    """Commanded planar motion: velocity in the heading (yaw) frame [m/s] and yaw rate [rad/s]."""
+
+    vx: float = 0.0
+    vy: float = 0.0
+    yaw_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not np.isfinite([self.vx, self.vy, self.yaw_rate]).all():
+            raise ConfigError(f"PlanarCommand must be finite, got {self!r}")
+
+
+_SUBSTEP_S = 1e-3
+
+
+class VelocityRampReference:
+    """Constant-acceleration ramp to a commanded planar velocity and yaw rate (paper III-F1).
+
+    The desired heading-frame velocity moves toward the command at ``accel_mps2`` (as a vector;
+    the authors' code ramps v_d = acc t) and the yaw rate toward its command at ``yaw_accel_radps2``.
+    Position and yaw are their integrals from the start pose, so the reference is an absolute
+    trajectory as in the code; height is constant, roll and pitch zero, omega_d = [0, 0, yaw rate].
+    Stateful only in time: :meth:`horizon` must be called with non-decreasing ``t``.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        command: PlanarCommand,
+        t0_s: float = 0.0,
+        p0_world: np.ndarray | None = None,
+        yaw0_rad: float = 0.0,
+        accel_mps2: float = 0.5,
+        yaw_accel_radps2: float = 1.0,
+        height_m: float | None = None,
+    ) -> None:
+        if accel_mps2 <= 0.0 or yaw_accel_radps2 <= 0.0:
+            raise ConfigError(f"ramp accelerations must be positive, got {accel_mps2}, {yaw_accel_radps2}")
+        self._robot = robot
+        self._accel = float(accel_mps2)
+        self._yaw_accel = float(yaw_accel_radps2)
+        self._height = robot.nominal_height_m if height_m is None else float(height_m)
+        self._t = float(t0_s)
+        p0 = np.zeros(3) if p0_world is None else np.asarray(p0_world, dtype=float)
+        self._xy = p0[:2].copy()
+        self._yaw = float(yaw0_rad)
+        self._v_heading = np.zeros(2)
+        self._yaw_rate = 0.0
+        self.command = command
+
+    def _profile(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Heading-frame velocity (len(tau), 2) and yaw rate (len(tau),) tau seconds after now."""
+        target = np.array([self.command.vx, self.command.vy])
+        gap = target - self._v_heading
+        gap_norm = float(np.linalg.norm(gap))
+        reach = np.minimum(tau, gap_norm / self._accel)[:, None]
+        direction = gap / gap_norm if gap_norm > 0.0 else np.zeros(2)
+        velocity = self._v_heading + self._accel * reach * direction
+        yaw_gap = self.command.yaw_rate - self._yaw_rate
+        yaw_rate = self._yaw_rate + np.sign(yaw_gap) * self._yaw_accel * np.minimum(
+            tau, abs(yaw_gap) / self._yaw_accel
+        )
+        return velocity, yaw_rate
+
+    def _integrate(self, duration: float, sample_times: np.ndarray):
+        """Trapezoidal integration on a <= 1 ms grid; values at ``sample_times`` in [0, duration]."""
+        n_sub = max(1, int(np.ceil(duration / _SUBSTEP_S - 1e-9)))
+        grid = np.linspace(0.0, duration, n_sub + 1)
+        velocity, yaw_rate = self._profile(grid)
+        step = np.diff(grid)
+        yaw = self._yaw + np.concatenate(([0.0], np.cumsum(0.5 * step * (yaw_rate[1:] + yaw_rate[:-1]))))
+        c, s = np.cos(yaw), np.sin(yaw)
+        v_world = np.stack(
+            [c * velocity[:, 0] - s * velocity[:, 1], s * velocity[:, 0] + c * velocity[:, 1]], 1
+        )
+        xy = self._xy + np.concatenate(
+            (np.zeros((1, 2)), np.cumsum(0.5 * step[:, None] * (v_world[1:] + v_world[:-1]), axis=0))
+        )
+
+        def sample(values: np.ndarray) -> np.ndarray:
+            if values.ndim == 1:
+                return np.interp(sample_times, grid, values)
+            return np.stack([np.interp(sample_times, grid, values[:, j]) for j in range(values.shape[1])], 1)
+
+        return sample(xy), sample(yaw), sample(v_world), sample(yaw_rate), sample(velocity)
+
+    def advance(self, t_s: float) -> None:
+        """Move the ramp's internal "now" to ``t_s`` (non-decreasing) [s]."""
+        if t_s < self._t - 1e-12:
+            raise ConfigError(f"VelocityRampReference time went backwards: {t_s} < {self._t}")
+        duration = t_s - self._t
+        if duration <= 0.0:
+            return
+        xy, yaw, _, yaw_rate, v_heading = self._integrate(duration, np.array([duration]))
+        self._xy, self._yaw = xy[0], float(yaw[0])
+        self._v_heading, self._yaw_rate = v_heading[0], float(yaw_rate[0])
+        self._t = float(t_s)
+
+    def horizon(self, t_s: float, contact: np.ndarray, dt_pred_s: float) -> HorizonReference:
+        """Reference for an MPC update at ``t_s`` with an (N, 4) contact schedule, step ``dt_pred_s``."""
+        self.advance(t_s)
+        n = contact.shape[0]
+        times = dt_pred_s * np.arange(n + 1)
+        xy, yaw, v_world, yaw_rate, _ = self._integrate(times[-1], times)
+        p = np.empty((n + 1, 3))
+        p[:, :2] = xy
+        p[:, 2] = self._height
+        v = np.zeros((n + 1, 3))
+        v[:, :2] = v_world
+        rotations = np.stack([so3.rot_z(angle) for angle in yaw])
+        omega = np.zeros((n + 1, 3))
+        omega[:, 2] = yaw_rate
+        return HorizonReference(
+            p_com_world=p,
+            v_com_world=v,
+            R_world_from_body=rotations,
+            omega_body=omega,
+            forces_world=weight_sharing_forces(contact, self._robot.mass_kg),
+            contact=np.asarray(contact, dtype=bool),
+        )

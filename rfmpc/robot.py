@@ -1,0 +1,106 @@
+"""Physical constants of the Panther quadruped, each with its source.
+
+Sources:
+- [T1] Ding et al., "Representation-Free MPC for Dynamic Motions in Quadrupeds", IEEE T-RO 2021,
+  Table I (mass, inertia, link length).
+- [C] The authors' MATLAB code, YanranDing/RF-MPC, ``fcns/get_params.m`` (hip layout, ABAD
+  offset, nominal height, friction coefficient).
+
+Leg order everywhere is FL, FR, HL, HR (paper Fig. 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rfmpc.errors import ConfigError
+
+LEG_NAMES: tuple[str, str, str, str] = ("FL", "FR", "HL", "HR")
+N_LEGS = 4
+GRAVITY_MPS2 = 9.81
+"""Gravitational acceleration [m/s^2] [C]."""
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Single-rigid-body and geometric parameters of a quadruped.
+
+    Attributes:
+        mass_kg: total mass M [kg] [T1].
+        inertia_body: (3,) principal moments of the body inertia about the CoM in {B} [kg m^2] [T1].
+        body_length_m: fore-aft distance between front and hind hip axes L [m] [C].
+        body_width_m: lateral distance between left and right hip axes W [m] [C].
+        abad_offset_m: lateral offset d from the ABAD axis to the leg plane [m] [C].
+        thigh_length_m, shank_length_m: link lengths l1, l2 [m] [T1].
+        nominal_height_m: nominal CoM height z0 [m] [C].
+        friction_coefficient: mu used by the friction pyramid [C] (the paper gives no value).
+    """
+
+    mass_kg: float = 5.5
+    inertia_body: tuple[float, float, float] = (0.026, 0.112, 0.075)
+    body_length_m: float = 0.301
+    body_width_m: float = 0.088
+    abad_offset_m: float = 0.05
+    thigh_length_m: float = 0.14
+    shank_length_m: float = 0.14
+    nominal_height_m: float = 0.2
+    friction_coefficient: float = 1.0
+    _inertia: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        positive = {
+            "mass_kg": self.mass_kg,
+            "body_length_m": self.body_length_m,
+            "body_width_m": self.body_width_m,
+            "thigh_length_m": self.thigh_length_m,
+            "shank_length_m": self.shank_length_m,
+            "nominal_height_m": self.nominal_height_m,
+        }
+        for name, value in positive.items():
+            if not np.isfinite(value) or value <= 0.0:
+                raise ConfigError(f"RobotParams.{name} must be positive and finite, got {value!r}")
+        if len(self.inertia_body) != 3 or min(self.inertia_body) <= 0.0:
+            raise ConfigError(
+                f"RobotParams.inertia_body must be 3 positive moments, got {self.inertia_body!r}"
+            )
+        if self.abad_offset_m < 0.0 or self.friction_coefficient < 0.0:
+            raise ConfigError("RobotParams.abad_offset_m and friction_coefficient must be non-negative")
+        object.__setattr__(self, "_inertia", np.diag(np.asarray(self.inertia_body, dtype=float)))
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        """(3, 3) body-frame inertia tensor I_B [kg m^2] (a read-only view, do not modify)."""
+        return self._inertia
+
+    @property
+    def hip_positions_body(self) -> np.ndarray:
+        """(4, 3) ABAD-axis positions in {B} relative to the CoM [m], order FL, FR, HL, HR [C]."""
+        half_l, half_w = 0.5 * self.body_length_m, 0.5 * self.body_width_m
+        return np.array(
+            [[half_l, half_w, 0.0], [half_l, -half_w, 0.0], [-half_l, half_w, 0.0], [-half_l, -half_w, 0.0]]
+        )
+
+    @property
+    def shoulder_positions_body(self) -> np.ndarray:
+        """(4, 3) hip positions including the ABAD offset, in {B} [m]: the points above the feet.
+
+        This is the ``p_hip`` of the capture-point heuristic (eq. 50) in the authors' code.
+        """
+        side = np.array([1.0, -1.0, 1.0, -1.0])
+        offset = np.zeros((4, 3))
+        offset[:, 1] = side * self.abad_offset_m
+        return self.hip_positions_body + offset
+
+    def nominal_feet_world(self, p_com_world: np.ndarray | None = None) -> np.ndarray:
+        """(4, 3) feet directly below the shoulders on the ground z = 0, for a level body [m]."""
+        feet = self.shoulder_positions_body.copy()
+        if p_com_world is not None:
+            feet[:, :2] += np.asarray(p_com_world, dtype=float)[:2]
+        feet[:, 2] = 0.0
+        return feet
+
+
+PANTHER = RobotParams()
+"""Panther as published: Table I of the paper and ``get_params.m`` of the authors' code."""

@@ -1,0 +1,106 @@
+"""SO(3) and so(3) helpers: hat, vee, exponential and logarithm maps, and the matrix N of eq. 14.
+
+Conventions (paper Sec. II-A, authors' ``hatMap.m`` / ``veeMap.m``): ``hat(v) @ w == cross(v, w)``;
+``vec`` stacks columns (column-major), so ``vec(hat(v)) == N @ v``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_SMALL_ANGLE = 1e-8
+_AXIS_FROM_SKEW_MIN_SIN = 1e-3
+
+N_HAT = np.array(
+    [
+        [0.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, -1.0],
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [-1.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0],
+    ]
+)
+"""(9, 3) constant N with vec(hat(v)) = N v, vec column-major (eq. 14)."""
+
+N_HAT_PINV = 0.5 * N_HAT.T
+"""(3, 9) left pseudo-inverse N^+ of N (N^+ N = I), used in eq. 21."""
+
+
+def hat(v: np.ndarray) -> np.ndarray:
+    """(3,) vector -> (3, 3) skew-symmetric matrix with hat(v) @ w = v x w."""
+    x, y, z = v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def vee(m: np.ndarray) -> np.ndarray:
+    """(3, 3) skew-symmetric matrix -> (3,) vector; inverse of :func:`hat`."""
+    return np.array([m[2, 1], m[0, 2], m[1, 0]])
+
+
+def vec(m: np.ndarray) -> np.ndarray:
+    """(3, 3) -> (9,) column-major vectorisation, as MATLAB's ``m(:)``."""
+    return np.asarray(m).reshape(-1, order="F")
+
+
+def exp(v: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) [rad] -> rotation matrix (3, 3), Rodrigues' formula."""
+    angle = float(np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
+    k = hat(v)
+    if angle < _SMALL_ANGLE:
+        return np.eye(3) + k + 0.5 * (k @ k)
+    return np.eye(3) + (np.sin(angle) / angle) * k + ((1.0 - np.cos(angle)) / angle**2) * (k @ k)
+
+
+def log(rotation: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) -> rotation vector (3,) with norm in [0, pi] [rad].
+
+    Robust near the identity (series) and near pi (axis from the symmetric part), where the
+    textbook formula ``theta / (2 sin theta) * vee(R - R^T)`` loses all precision.
+    """
+    r = np.asarray(rotation, dtype=float)
+    cos_angle = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
+    skew = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    sin_angle = 0.5 * float(np.sqrt(skew @ skew))
+    # atan2 keeps full precision at every angle, unlike arccos near 0 and pi.
+    angle = float(np.arctan2(sin_angle, cos_angle))
+    if angle < _SMALL_ANGLE:
+        return 0.5 * skew
+    if cos_angle > 0.0 or sin_angle > _AXIS_FROM_SKEW_MIN_SIN:
+        return (angle / (2.0 * sin_angle)) * skew
+    # Near pi the skew part vanishes: R + R^T = 2 cos I + 2 (1 - cos) a a^T, so the axis is the
+    # best-conditioned column of the symmetric part; the skew part still fixes its sign.
+    sym = 0.5 * (r + r.T) - cos_angle * np.eye(3)
+    column = int(np.argmax(np.diag(sym)))
+    axis = sym[:, column] / np.linalg.norm(sym[:, column])
+    if axis @ skew < 0.0:
+        axis = -axis
+    return angle * axis
+
+
+def project_to_so3(m: np.ndarray) -> np.ndarray:
+    """Nearest rotation matrix (Frobenius norm) to a (3, 3) matrix, via the SVD."""
+    u, _, vt = np.linalg.svd(m)
+    d = np.sign(np.linalg.det(u @ vt))
+    return u @ np.diag([1.0, 1.0, d]) @ vt
+
+
+def rot_x(angle: float) -> np.ndarray:
+    """Rotation about x by ``angle`` [rad]."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(angle: float) -> np.ndarray:
+    """Rotation about y by ``angle`` [rad]."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(angle: float) -> np.ndarray:
+    """Rotation about z by ``angle`` [rad]."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

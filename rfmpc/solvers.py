@@ -1,0 +1,156 @@
+"""QP backends for the condensed MPC problem: a persistent proxsuite solver, or any qpsolvers solver.
+
+Both take a :class:`rfmpc.qp.CondensedQP` and return a :class:`SolverOutput`; neither raises for
+an infeasible or failed problem. The status says what happened and ``x`` is finite or ``None``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+import proxsuite
+import qpsolvers
+
+from rfmpc.errors import ConfigError
+from rfmpc.qp import INFINITE_BOUND, CondensedQP
+
+
+class QPStatus(StrEnum):
+    """Outcome of one MPC solve."""
+
+    SOLVED = "solved"
+    MAX_ITER = "max_iter"
+    INFEASIBLE = "infeasible"
+    FAILED = "failed"
+    INVALID_INPUT = "invalid_input"
+
+
+@dataclass(frozen=True)
+class SolverOutput:
+    """Solution (n,) or ``None``, status, iterations (-1 where unknown) and wall time [s]."""
+
+    x: np.ndarray | None
+    status: QPStatus
+    iterations: int
+    solve_time_s: float
+
+
+_PROXSUITE_STATUS = {
+    proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: QPStatus.SOLVED,
+    proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: QPStatus.MAX_ITER,
+    proxsuite.proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE: QPStatus.INFEASIBLE,
+    proxsuite.proxqp.QPSolverOutput.PROXQP_DUAL_INFEASIBLE: QPStatus.INFEASIBLE,
+}
+
+
+class ProxsuiteSolver:
+    """Dense proxsuite (ProxQP) solvers kept alive across ticks, one per problem size.
+
+    The number of variables changes with the contact schedule (swing legs are eliminated), so a
+    small dictionary holds one solver per number of stance leg-steps. Building one costs about a
+    millisecond (preconditioner); after that each tick only calls ``update`` with H, g, l, u (the
+    constraint matrix depends only on the size) and warm-starts from that solver's last result.
+
+    Args:
+        eps_abs: absolute tolerance on the primal and dual residuals (forces in N).
+        max_iter: iteration cap; hitting it is reported as :attr:`QPStatus.MAX_ITER`.
+    """
+
+    name = "proxsuite"
+
+    def __init__(self, eps_abs: float = 1e-7, max_iter: int = 1000) -> None:
+        if not eps_abs > 0.0 or max_iter < 1:
+            raise ConfigError(
+                f"ProxsuiteSolver needs eps_abs > 0 and max_iter >= 1, got {eps_abs}, {max_iter}"
+            )
+        self.eps_abs = float(eps_abs)
+        self.max_iter = int(max_iter)
+        self._solvers: dict[int, proxsuite.proxqp.dense.QP] = {}
+
+    def _new_solver(self, qp: CondensedQP) -> proxsuite.proxqp.dense.QP:
+        n, m = qp.H.shape[0], qp.C.shape[0]
+        solver = proxsuite.proxqp.dense.QP(n, 0, m)
+        solver.settings.eps_abs = self.eps_abs
+        solver.settings.eps_rel = 0.0
+        solver.settings.max_iter = self.max_iter
+        solver.settings.verbose = False
+        solver.init(qp.H, qp.g, None, None, qp.C, qp.l, qp.u)
+        return solver
+
+    def solve(self, qp: CondensedQP) -> SolverOutput:
+        """Solve ``qp``; never raises for numerical trouble."""
+        start = time.perf_counter()
+        if qp.H.shape[0] == 0:
+            return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
+        solver = self._solvers.get(qp.n_stance)
+        if solver is None:
+            solver = self._new_solver(qp)
+            self._solvers[qp.n_stance] = solver
+        else:
+            solver.update(H=qp.H, g=qp.g, l=qp.l, u=qp.u, update_preconditioner=False)
+        solver.solve()
+        # Only after a first solve: warm-starting from a result that does not exist yet crashes
+        # proxsuite 0.8 (segmentation fault).
+        solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        results = solver.results
+        status = _PROXSUITE_STATUS.get(results.info.status, QPStatus.FAILED)
+        x = np.array(results.x)
+        if status is QPStatus.SOLVED and not np.isfinite(x).all():
+            status = QPStatus.FAILED
+        if status is not QPStatus.SOLVED:
+            # A failed solve must not seed the next warm start with garbage.
+            del self._solvers[qp.n_stance]
+            x = None
+        return SolverOutput(x, status, int(results.info.iter), time.perf_counter() - start)
+
+
+class QpsolversSolver:
+    """Any solver known to qpsolvers, by name (a fresh solve every call, as qpsolvers works).
+
+    Args:
+        name: a name in ``qpsolvers.available_solvers`` (e.g. "clarabel", "osqp", "quadprog").
+        options: keyword options passed to that solver (e.g. tolerances).
+    """
+
+    def __init__(self, name: str, **options: float) -> None:
+        if name not in qpsolvers.available_solvers:
+            raise ConfigError(
+                f"QP solver {name!r} is not installed; available: {sorted(qpsolvers.available_solvers)}"
+            )
+        self.name = name
+        self.options = options
+
+    def solve(self, qp: CondensedQP) -> SolverOutput:
+        """Solve ``qp``; any solver error becomes a failed status."""
+        start = time.perf_counter()
+        if qp.H.shape[0] == 0:
+            return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
+        has_upper = qp.u < INFINITE_BOUND
+        has_lower = qp.l > -INFINITE_BOUND
+        problem = qpsolvers.Problem(
+            qp.H,
+            qp.g,
+            G=np.vstack([qp.C[has_upper], -qp.C[has_lower]]),
+            h=np.concatenate([qp.u[has_upper], -qp.l[has_lower]]),
+        )
+        try:
+            solution = qpsolvers.solve_problem(problem, solver=self.name, **self.options)
+        except Exception:
+            return SolverOutput(None, QPStatus.FAILED, -1, time.perf_counter() - start)
+        x = solution.x
+        if not solution.found or x is None or not np.isfinite(x).all():
+            return SolverOutput(None, QPStatus.FAILED, -1, time.perf_counter() - start)
+        return SolverOutput(np.asarray(x, dtype=float), QPStatus.SOLVED, -1, time.perf_counter() - start)
+
+
+QPSolver = ProxsuiteSolver | QpsolversSolver
+
+
+def make_solver(name: str = "proxsuite", **options: float) -> QPSolver:
+    """ "proxsuite" (default, persistent) or any qpsolvers solver name."""
+    if name == "proxsuite":
+        return ProxsuiteSolver(**options)
+    return QpsolversSolver(name, **options)
