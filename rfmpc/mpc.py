@@ -18,7 +18,7 @@ import numpy as np
 from rfmpc import so3
 from rfmpc.config import Linearization, MPCConfig
 from rfmpc.errors import ShapeError
-from rfmpc.linearize import chart_transition, discrete_affine
+from rfmpc.linearize import AffineModelWorkspace, chart_transition
 from rfmpc.qp import CondensedQP, CondensedQPBuilder
 from rfmpc.reference import HorizonReference
 from rfmpc.robot import GRAVITY_MPS2, PANTHER, RobotParams
@@ -81,6 +81,7 @@ class RFMPC:
         self.robot = robot
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self._builder = CondensedQPBuilder(config)
+        self._model = AffineModelWorkspace(robot.mass_kg, robot.inertia_matrix, config.dt_pred_s)
         self._u_op = np.zeros((4, 3))
         self.reset()
 
@@ -112,15 +113,14 @@ class RFMPC:
         _check_array("state.R_world_from_body", state.R_world_from_body, (3, 3))
 
     def _inputs_finite(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> bool:
-        return bool(
-            state.is_finite()
-            and np.isfinite(p_feet_world).all()
-            and np.isfinite(reference.p_com_world).all()
-            and np.isfinite(reference.v_com_world).all()
-            and np.isfinite(reference.R_world_from_body).all()
-            and np.isfinite(reference.omega_body).all()
-            and np.isfinite(reference.forces_world).all()
-        )
+        # A sum is NaN or infinite exactly when some term is: one cheap check per array.
+        total = (
+            state.p_com_world.sum() + state.v_com_world.sum() + state.R_world_from_body.sum()
+            + state.omega_body.sum() + p_feet_world.sum() + reference.p_com_world.sum()
+            + reference.v_com_world.sum() + reference.R_world_from_body.sum()
+            + reference.omega_body.sum() + reference.forces_world.sum()
+        )  # fmt: skip
+        return bool(np.isfinite(total))
 
     def update(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> MPCResult:
         """One MPC tick. Shapes are checked (ShapeError); non-finite values give INVALID_INPUT."""
@@ -162,26 +162,23 @@ class RFMPC:
         self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference
     ) -> tuple[CondensedQP, np.ndarray]:
         """Scheme 2: one model about (R, omega, p, u_op); cost error log(R_d^T R_op) + xi (eq. 32)."""
-        robot, config = self.robot, self.config
+        config = self.config
         r_op = state.R_world_from_body
-        a, b, d = discrete_affine(
-            r_op, state.omega_body, state.p_com_world, self._u_op, p_feet_world,
-            robot.mass_kg, robot.inertia_matrix, config.dt_pred_s,
-        )  # fmt: skip
+        a, b, d = self._model.update(r_op, state.omega_body, state.p_com_world, self._u_op, p_feet_world)
         c = d - b @ self._u_op.reshape(-1)
         x0 = np.concatenate([state.p_com_world, state.v_com_world, np.zeros(3), state.omega_body])
-        xi_target = -np.stack([so3.log(rd.T @ r_op) for rd in reference.R_world_from_body[1:]])
+        xi_target = -so3.log_many(reference.R_world_from_body[1:].transpose(0, 2, 1) @ r_op)
         x_ref, fz_max = self._targets(reference, xi_target)
         active = self._builder.active_legs(reference.contact, fz_max)
         u_ref = reference.forces_world.reshape(config.horizon, 12)
         qp = self._builder.build(a, b, c, x0, x_ref, u_ref, active, fz_max)
-        return qp, np.broadcast_to(r_op, (config.horizon, 3, 3))
+        return qp, np.repeat(r_op[None], config.horizon, axis=0)
 
     def _build_reference(
         self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference
     ) -> tuple[CondensedQP, np.ndarray]:
         """Scheme 1: step k linearized about (R_d,k, omega_d,k, p_d,k, u_d,k), xi in the chart of R_d,k."""
-        robot, config = self.robot, self.config
+        config = self.config
         n = config.horizon
         a_seq = np.empty((n, 12, 12))
         b_seq = np.empty((n, 12, 12))
@@ -189,16 +186,15 @@ class RFMPC:
         rotations = reference.R_world_from_body
         for k in range(n):
             u_lin = reference.forces_world[k]
-            a, b, d = discrete_affine(
-                rotations[k], reference.omega_body[k], reference.p_com_world[k], u_lin, p_feet_world,
-                robot.mass_kg, robot.inertia_matrix, config.dt_pred_s,
-            )  # fmt: skip
+            a, b, d = self._model.update(
+                rotations[k], reference.omega_body[k], reference.p_com_world[k], u_lin, p_feet_world
+            )
             e_t, offset = chart_transition(rotations[k], rotations[k + 1])
-            a[6:9] = e_t @ a[6:9]
-            b[6:9] = e_t @ b[6:9]
-            d[6:9] = e_t @ d[6:9] + offset
             a_seq[k], b_seq[k] = a, b
+            a_seq[k, 6:9] = e_t @ a[6:9]
+            b_seq[k, 6:9] = e_t @ b[6:9]
             c_seq[k] = d - b @ u_lin.reshape(-1)
+            c_seq[k, 6:9] = e_t @ d[6:9] + offset - b_seq[k, 6:9] @ u_lin.reshape(-1)
         xi0 = so3.log(rotations[0].T @ state.R_world_from_body)
         x0 = np.concatenate([state.p_com_world, state.v_com_world, xi0, state.omega_body])
         x_ref, fz_max = self._targets(reference, np.zeros((n, 3)))

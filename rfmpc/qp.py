@@ -61,11 +61,23 @@ class CondensedQP:
         return (self.prediction @ solution + self.free_response).reshape(-1, NX)
 
 
+@dataclass(frozen=True)
+class _Pattern:
+    """Index data that depend only on which leg-steps carry force variables."""
+
+    force_index: np.ndarray  # (n,) positions in the (N*12,) flattened force plan
+    gather: tuple[np.ndarray, np.ndarray, np.ndarray]  # fancy index of the prediction matrix
+    r_diag: np.ndarray  # (n,) force weights
+    n_stance: int
+    fz_rows: np.ndarray  # (n_stance,) flat positions of the u_z rows in l and u
+
+
 class CondensedQPBuilder:
     """Builds :class:`CondensedQP` tick after tick, caching what depends only on the config.
 
     The stage weights gamma^k Q (terminal gamma^(N-1) Q_f) and gamma^k R (eq. 39) are fixed at
-    construction; the constraint matrix depends only on the number of stance leg-steps.
+    construction; index arrays, constraint matrix and bound templates are cached per contact
+    pattern (a gait visits a handful).
     """
 
     def __init__(self, config: MPCConfig) -> None:
@@ -76,10 +88,13 @@ class CondensedQPBuilder:
         q[-1] = config.q_terminal_array
         self._q_diag = (decay[:, None] * q).reshape(-1)
         self._r_diag = (decay[:, None] * np.tile(config.r_array, (n, 4))).reshape(-1)
-        self._constraint_cache: dict[int, np.ndarray] = {}
+        self._patterns: dict[bytes, _Pattern] = {}
+        self._constraints: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._work = np.zeros((NX, NU * n + 1))
         self._prediction_full = np.zeros((NX * n, NU * n))
-        self._free = np.zeros(NX * n)
+        # A^m B for m = 0..N-1, plus a zero block at index N for the causally empty entries.
+        self._powers = np.zeros((n + 1, NX, NU))
+        self._free = np.zeros((n, NX))
         if config.force_constraint is ForceConstraint.PYRAMID:
             mu = config.mu
             self._leg_rows = np.array(
@@ -88,18 +103,58 @@ class CondensedQPBuilder:
         else:
             self._leg_rows = np.eye(3)
 
-    def _constraint_matrix(self, n_stance: int) -> np.ndarray:
-        matrix = self._constraint_cache.get(n_stance)
-        if matrix is None:
-            matrix = np.kron(np.eye(n_stance), self._leg_rows)
-            self._constraint_cache[n_stance] = matrix
-        return matrix
-
     def active_legs(self, contact: np.ndarray, fz_max: np.ndarray) -> np.ndarray:
         """(N, 4) bool of leg-steps that get force variables: in stance with a non-empty u_z range."""
         if self.config.force_constraint is ForceConstraint.BOX:
             return contact
         return contact & (fz_max > self.config.fz_min_N + 1e-9)
+
+    def _pattern(self, active: np.ndarray) -> _Pattern:
+        key = active.tobytes()
+        pattern = self._patterns.get(key)
+        if pattern is None:
+            n = self.config.horizon
+            legs = np.flatnonzero(active.reshape(-1))
+            force_index = (3 * legs[:, None] + np.arange(3)).reshape(-1)
+            step_of_column = force_index // NU
+            lag = np.arange(n)[:, None] - step_of_column[None, :]
+            lag[lag < 0] = n
+            gather = (lag[:, None, :], np.arange(NX)[None, :, None], (force_index % NU)[None, None, :])
+            rows_per_leg = self._leg_rows.shape[0]
+            fz_rows = rows_per_leg * np.arange(legs.size) + rows_per_leg - 1
+            pattern = _Pattern(force_index, gather, self._r_diag[force_index], legs.size, fz_rows)
+            self._patterns[key] = pattern
+        return pattern
+
+    def _constraint_data(self, n_stance: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Constraint matrix and lower/upper bound templates for ``n_stance`` stance leg-steps."""
+        data = self._constraints.get(n_stance)
+        if data is None:
+            matrix = np.kron(np.eye(n_stance), self._leg_rows)
+            if self.config.force_constraint is ForceConstraint.BOX:
+                box = self.config.force_box_N
+                lower, upper = np.full(3 * n_stance, -box), np.full(3 * n_stance, box)
+            else:
+                lower = np.full((n_stance, 5), -INFINITE_BOUND)
+                lower[:, 4] = self.config.fz_min_N
+                upper = np.zeros((n_stance, 5))
+                lower, upper = lower.reshape(-1), upper.reshape(-1)
+            data = (matrix, lower, upper)
+            self._constraints[n_stance] = data
+        return data
+
+    def _propagate_ltv(self, A: np.ndarray, B: np.ndarray, c: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        """Full (12N, 12N) prediction matrix of an LTV model; fills the free response."""
+        work, prediction = self._work, self._prediction_full
+        work[:] = 0.0
+        work[:, -1] = x0
+        for k in range(self.config.horizon):
+            work[:] = A[k] @ work
+            work[:, NU * k : NU * (k + 1)] = B[k]
+            work[:, -1] += c[k]
+            prediction[NX * k : NX * (k + 1)] = work[:, :-1]
+            self._free[k] = work[:, -1]
+        return prediction
 
     def build(
         self,
@@ -125,45 +180,39 @@ class CondensedQPBuilder:
             fz_max: (N, 4) upper normal-force bound [N] (pyramid mode).
         """
         n = self.config.horizon
-        ltv = A.ndim == 3
-        work = self._work
-        work[:] = 0.0
-        work[:, -1] = x0
-        prediction, free = self._prediction_full, self._free
-        for k in range(n):
-            a_k, b_k, c_k = (A[k], B[k], c[k]) if ltv else (A, B, c)
-            work[:] = a_k @ work
-            work[:, NU * k : NU * (k + 1)] = b_k
-            work[:, -1] += c_k
-            prediction[NX * k : NX * (k + 1)] = work[:, :-1]
-            free[NX * k : NX * (k + 1)] = work[:, -1]
-        force_index = np.flatnonzero(np.repeat(active.reshape(-1), 3))
-        s = prediction[:, force_index]
+        pattern = self._pattern(active)
+        if A.ndim == 3:
+            s = self._propagate_ltv(A, B, c, x0)[:, pattern.force_index]
+        else:
+            # LTI: the prediction matrix is block Toeplitz in A^m B; gather its stance columns.
+            powers, free = self._powers, self._free
+            powers[0] = B
+            x = A @ x0 + c
+            free[0] = x
+            for m in range(1, n):
+                np.matmul(A, powers[m - 1], out=powers[m])
+                x = A @ x + c
+                free[m] = x
+            s = powers[pattern.gather].reshape(NX * n, -1)
+        free_flat = self._free.reshape(-1)
         weighted = s * self._q_diag[:, None]
-        r = self._r_diag[force_index]
         hessian = s.T @ weighted
-        hessian[np.diag_indices_from(hessian)] += r
-        gradient = weighted.T @ (free - x_ref.reshape(-1)) - r * u_ref.reshape(-1)[force_index]
-        n_stance = force_index.size // 3
-        lower, upper = self._bounds(active, fz_max, n_stance)
+        hessian.flat[:: hessian.shape[0] + 1] += pattern.r_diag
+        gradient = weighted.T @ (free_flat - x_ref.reshape(-1)) - pattern.r_diag * u_ref.reshape(-1)[
+            pattern.force_index
+        ]
+        matrix, lower, upper = self._constraint_data(pattern.n_stance)
+        if self.config.force_constraint is ForceConstraint.PYRAMID:
+            upper = upper.copy()
+            upper[pattern.fz_rows] = fz_max[active]
         return CondensedQP(
             H=hessian,
             g=gradient,
-            C=self._constraint_matrix(n_stance),
+            C=matrix,
             l=lower,
             u=upper,
-            force_index=force_index,
+            force_index=pattern.force_index,
             prediction=s,
-            free_response=free.copy(),
-            n_stance=n_stance,
+            free_response=free_flat.copy(),
+            n_stance=pattern.n_stance,
         )
-
-    def _bounds(self, active: np.ndarray, fz_max: np.ndarray, n_stance: int) -> tuple[np.ndarray, np.ndarray]:
-        if self.config.force_constraint is ForceConstraint.BOX:
-            box = self.config.force_box_N
-            return np.full(3 * n_stance, -box), np.full(3 * n_stance, box)
-        lower = np.full((n_stance, 5), -INFINITE_BOUND)
-        upper = np.zeros((n_stance, 5))
-        lower[:, 4] = self.config.fz_min_N
-        upper[:, 4] = fz_max[active]
-        return lower.reshape(-1), upper.reshape(-1)

@@ -104,3 +104,22 @@ def rot_z(angle: float) -> np.ndarray:
     """Rotation about z by ``angle`` [rad]."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def log_many(rotations: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) rotation matrices -> (K, 3) rotation vectors, vectorised :func:`log`.
+
+    Rotations within the near-pi band (cos < 0 and sin <= 1e-3), where the axis must come from
+    the symmetric part, fall back to :func:`log` one by one.
+    """
+    r = np.asarray(rotations, dtype=float)
+    cos_angle = 0.5 * (r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2] - 1.0)
+    skew = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    sin_angle = 0.5 * np.sqrt((skew * skew).sum(axis=1))
+    angle = np.arctan2(sin_angle, cos_angle)
+    scale = np.where(angle < _SMALL_ANGLE, 0.5, angle / (2.0 * np.maximum(sin_angle, 1e-300)))
+    out = scale[:, None] * skew
+    near_pi = (cos_angle <= 0.0) & (sin_angle <= _AXIS_FROM_SKEW_MIN_SIN)
+    for index in np.flatnonzero(near_pi):
+        out[index] = log(r[index])
+    return out

@@ -50,24 +50,31 @@ class ProxsuiteSolver:
     """Dense proxsuite (ProxQP) solvers kept alive across ticks, one per problem size.
 
     The number of variables changes with the contact schedule (swing legs are eliminated), so a
-    small dictionary holds one solver per number of stance leg-steps. Building one costs about a
-    millisecond (preconditioner); after that each tick only calls ``update`` with H, g, l, u (the
-    constraint matrix depends only on the size) and warm-starts from that solver's last result.
+    small dictionary holds one solver per number of stance leg-steps; the constraint matrix depends
+    only on that number, so each tick only updates H, g, l, u. Each solve is warm-started from the
+    primal and dual solution that solver found last (``InitialGuess.WARM_START`` with explicit
+    x, z: measured on the trot benchmark, proxsuite's own WARM_START_WITH_PREVIOUS_RESULT reported
+    false infeasibility on 4 % of ticks, the explicit warm start on none). A warm-started solve that
+    fails is retried once cold before a failure is reported.
+
+    Ruiz preconditioning is off by default: building a solver then costs ~0.06 ms instead of ~0.9 ms
+    (so a new contact pattern costs no spike), and on the trot benchmark the solves were as fast
+    and the forces within 2e-4 N of a 1e-10-tolerance solution at ``eps_abs=1e-8``.
 
     Args:
-        eps_abs: absolute tolerance on the primal and dual residuals (forces in N).
+        eps_abs: absolute tolerance on the primal and dual residuals.
         max_iter: iteration cap; hitting it is reported as :attr:`QPStatus.MAX_ITER`.
+        precondition: compute proxsuite's Ruiz equilibration when a solver is built.
     """
 
     name = "proxsuite"
 
-    def __init__(self, eps_abs: float = 1e-7, max_iter: int = 1000) -> None:
+    def __init__(self, eps_abs: float = 1e-8, max_iter: int = 1000, precondition: bool = False) -> None:
         if not eps_abs > 0.0 or max_iter < 1:
-            raise ConfigError(
-                f"ProxsuiteSolver needs eps_abs > 0 and max_iter >= 1, got {eps_abs}, {max_iter}"
-            )
+            raise ConfigError(f"ProxsuiteSolver needs eps_abs > 0 and max_iter >= 1, got {eps_abs}, {max_iter}")
         self.eps_abs = float(eps_abs)
         self.max_iter = int(max_iter)
+        self.precondition = bool(precondition)
         self._solvers: dict[int, proxsuite.proxqp.dense.QP] = {}
 
     def _new_solver(self, qp: CondensedQP) -> proxsuite.proxqp.dense.QP:
@@ -77,7 +84,7 @@ class ProxsuiteSolver:
         solver.settings.eps_rel = 0.0
         solver.settings.max_iter = self.max_iter
         solver.settings.verbose = False
-        solver.init(qp.H, qp.g, None, None, qp.C, qp.l, qp.u)
+        solver.init(qp.H, qp.g, None, None, qp.C, qp.l, qp.u, compute_preconditioner=self.precondition)
         return solver
 
     def solve(self, qp: CondensedQP) -> SolverOutput:
@@ -88,21 +95,25 @@ class ProxsuiteSolver:
         solver = self._solvers.get(qp.n_stance)
         if solver is None:
             solver = self._new_solver(qp)
-            self._solvers[qp.n_stance] = solver
+            solver.solve()
         else:
+            x_prev, z_prev = solver.results.x.copy(), solver.results.z.copy()
             solver.update(H=qp.H, g=qp.g, l=qp.l, u=qp.u, update_preconditioner=False)
-        solver.solve()
-        # Only after a first solve: warm-starting from a result that does not exist yet crashes
-        # proxsuite 0.8 (segmentation fault).
-        solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
+            solver.solve(x_prev, None, z_prev)
+            if solver.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+                solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+                solver.solve()
         results = solver.results
         status = _PROXSUITE_STATUS.get(results.info.status, QPStatus.FAILED)
         x = np.array(results.x)
         if status is QPStatus.SOLVED and not np.isfinite(x).all():
             status = QPStatus.FAILED
-        if status is not QPStatus.SOLVED:
-            # A failed solve must not seed the next warm start with garbage.
-            del self._solvers[qp.n_stance]
+        if status is QPStatus.SOLVED:
+            self._solvers[qp.n_stance] = solver
+        else:
+            # A failed solve must not seed the next warm start.
+            self._solvers.pop(qp.n_stance, None)
             x = None
         return SolverOutput(x, status, int(results.info.iter), time.perf_counter() - start)
 

@@ -1,0 +1,180 @@
+"""Speed of the full RF-MPC update (linearize + build + solve) along a walking trot.
+
+``python -m rfmpc.bench [--json] [--ticks K]`` first simulates a walking trot of the SRB model
+(Table II Sim. TrotWalk, 0.5 m/s, MPC at 100 Hz, RK4 plant at 1 kHz) to collect K distinct
+operating points with two-foot stance and four-foot overlaps. It then replays them, for N = 6 and
+N = 10, through
+
+- ours: :class:`rfmpc.mpc.RFMPC` with its persistent, warm-started proxsuite solver, and
+- naive: the authors' pipeline, a sparse QP rebuilt from scratch (:mod:`rfmpc.qp_sparse`) and
+  solved cold by Clarabel through ``qpsolvers.solve_qp`` (interior point, like their qpSWIFT),
+
+timing each full update, and checks that both give the same first-step forces.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import qpsolvers
+
+from rfmpc import so3
+from rfmpc.config import SIM_TROT_WALK, MPCConfig
+from rfmpc.foothold import capture_point_footholds
+from rfmpc.gait import WALKING_TROT, GaitSchedule
+from rfmpc.linearize import discrete_affine
+from rfmpc.mpc import RFMPC
+from rfmpc.qp_sparse import build_sparse_qp, first_step_forces
+from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference
+from rfmpc.robot import PANTHER
+from rfmpc.srb import BodyState, rk4_step
+
+CONTROL_DT_S = 0.01
+PHYSICS_DT_S = 0.001
+SWING_HEIGHT_M = 0.06
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """Everything one MPC update consumes."""
+
+    state: BodyState
+    p_feet_world: np.ndarray
+    reference: HorizonReference
+    u_op: np.ndarray
+
+
+def trot_operating_points(config: MPCConfig, ticks: int) -> list[OperatingPoint]:
+    """Closed-loop walking trot of the SRB model; the MPC inputs of ``ticks`` consecutive ticks."""
+    robot = PANTHER
+    gait = GaitSchedule(WALKING_TROT, t0_s=0.0)
+    command = PlanarCommand(vx=0.5)
+    ramp = VelocityRampReference(robot, command, accel_mps2=0.5)
+    mpc = RFMPC(config, robot)
+    state = BodyState.standing(robot)
+    feet = robot.nominal_feet_world()
+    liftoff = feet.copy()
+    was_stance = np.ones(4, dtype=bool)
+    substeps = round(CONTROL_DT_S / PHYSICS_DT_S)
+    points = []
+    for tick in range(ticks):
+        t = tick * CONTROL_DT_S
+        contact = gait.contact_schedule(t, config.horizon, config.dt_pred_s)
+        reference = ramp.horizon(t, contact, config.dt_pred_s)
+        points.append(OperatingPoint(state, feet.copy(), reference, mpc.u_op))
+        result = mpc.update(state, feet, reference)
+        for sub in range(substeps):
+            t_sub = t + sub * PHYSICS_DT_S
+            stance = gait.in_stance(t_sub)
+            liftoff[was_stance & ~stance] = feet[was_stance & ~stance]
+            was_stance = stance
+            progress = gait.swing_progress(t_sub)
+            target = capture_point_footholds(state, reference.v_com_world[0], WALKING_TROT.stance_s, robot)
+            swing = ~stance
+            feet[swing] = liftoff[swing] + progress[swing, None] * (target[swing] - liftoff[swing])
+            feet[swing, 2] = 4.0 * SWING_HEIGHT_M * progress[swing] * (1.0 - progress[swing])
+            feet[stance, 2] = 0.0
+            forces = np.where(stance[:, None], result.forces_world, 0.0)
+            state = rk4_step(state, forces, feet, robot, PHYSICS_DT_S)
+    return points
+
+
+def naive_update(config: MPCConfig, point: OperatingPoint) -> np.ndarray:
+    """The authors' pipeline for one tick: linearize, build the sparse QP, solve cold with Clarabel."""
+    state, reference, robot = point.state, point.reference, PANTHER
+    r_op = state.R_world_from_body
+    a, b, d = discrete_affine(
+        r_op, state.omega_body, state.p_com_world, point.u_op, point.p_feet_world,
+        robot.mass_kg, robot.inertia_matrix, config.dt_pred_s,
+    )  # fmt: skip
+    x0 = np.concatenate([state.p_com_world, state.v_com_world, np.zeros(3), state.omega_body])
+    x_ref = np.concatenate(
+        [
+            reference.p_com_world[1:],
+            reference.v_com_world[1:],
+            -np.stack([so3.log(rd.T @ r_op) for rd in reference.R_world_from_body[1:]]),
+            reference.omega_body[1:],
+        ],
+        axis=1,
+    )
+    fz_max = config.fz_max_factor * reference.forces_world[:, :, 2]
+    u_op = point.u_op.reshape(-1)
+    problem = build_sparse_qp(
+        config, a, b, d, x0, x_ref, reference.forces_world.reshape(-1, 12), u_op, fz_max
+    )
+    solution = qpsolvers.solve_qp(
+        problem.P, problem.q, problem.G, problem.h, problem.A, problem.b, solver="clarabel"
+    )
+    if solution is None:
+        return np.full((4, 3), np.nan)
+    return first_step_forces(solution, u_op)
+
+
+def _percentiles_us(samples_s: list[float]) -> tuple[float, float]:
+    values = np.asarray(samples_s) * 1e6
+    return float(np.percentile(values, 50)), float(np.percentile(values, 99))
+
+
+def benchmark_horizon(horizon: int, ticks: int) -> dict[str, float]:
+    """Time ours and naive over the same ``ticks`` operating points at horizon N."""
+    config = replace(SIM_TROT_WALK, horizon=horizon)
+    points = trot_operating_points(config, ticks)
+    mpc = RFMPC(config, PANTHER)
+    ours_s, naive_s, ours_forces, naive_forces, stance_counts = [], [], [], [], []
+    for point in points:
+        mpc.reset(point.u_op)
+        start = time.perf_counter()
+        result = mpc.update(point.state, point.p_feet_world, point.reference)
+        ours_s.append(time.perf_counter() - start)
+        ours_forces.append(result.forces_world if result.ok else np.full((4, 3), np.nan))
+        stance_counts.append(int(point.reference.contact[0].sum()))
+    for point in points:
+        start = time.perf_counter()
+        naive_forces.append(naive_update(config, point))
+        naive_s.append(time.perf_counter() - start)
+    ours_p50, ours_p99 = _percentiles_us(ours_s)
+    naive_p50, naive_p99 = _percentiles_us(naive_s)
+    difference = np.abs(np.asarray(ours_forces) - np.asarray(naive_forces))
+    counts = np.bincount(stance_counts, minlength=5)
+    return {
+        "ticks": len(points),
+        "ticks_with_2_4_stance_legs": [int(counts[2]), int(counts[4])],
+        "ours_p50_us": round(ours_p50, 1),
+        "ours_p99_us": round(ours_p99, 1),
+        "naive_p50_us": round(naive_p50, 1),
+        "naive_p99_us": round(naive_p99, 1),
+        "ratio_p50": round(naive_p50 / ours_p50, 2),
+        "ratio_p99": round(naive_p99 / ours_p99, 2),
+        "max_force_diff_N": float(np.nanmax(difference)) if np.isfinite(difference).all() else float("inf"),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point: print a table, or one JSON object with ``--json``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    parser.add_argument("--ticks", type=int, default=300, help="operating points per horizon (>= 200)")
+    args = parser.parse_args(argv)
+    if args.ticks < 1:
+        parser.error("--ticks must be positive")
+    results = {f"N{n}": benchmark_horizon(n, args.ticks) for n in (6, 10)}
+    results["machine"] = f"{platform.processor() or platform.machine()}, {platform.python_version()}"
+    if args.json:
+        print(json.dumps(results))
+        return
+    print(f"{'':4} {'ours p50':>10} {'ours p99':>10} {'naive p50':>10} {'naive p99':>10} {'ratio':>7} {'max |dF|':>10}")
+    for key in ("N6", "N10"):
+        r = results[key]
+        print(
+            f"{key:4} {r['ours_p50_us']:>8.0f}us {r['ours_p99_us']:>8.0f}us {r['naive_p50_us']:>8.0f}us "
+            f"{r['naive_p99_us']:>8.0f}us {r['ratio_p50']:>7.1f} {r['max_force_diff_N']:>9.1e}N"
+        )
+
+
+if __name__ == "__main__":
+    main()
