@@ -9,7 +9,11 @@ N = 10, through
 - naive: the authors' pipeline, a sparse QP rebuilt from scratch (:mod:`rfmpc.qp_sparse`) and
   solved cold by Clarabel through ``qpsolvers.solve_qp`` (interior point, like their qpSWIFT),
 
-timing each full update, and checks that both give the same first-step forces.
+timing each full update, and checks that both give the same first-step forces. Clarabel at its
+default tolerances (1e-8 relative gap) is 3e-3 N away from the exact optimum here, because the force
+cost R = 0.1 makes the objective flat in some directions; the naive pipeline therefore runs with its
+tolerances at 1e-10 (:data:`CLARABEL_AGREEMENT_OPTIONS`), which is what agreement within 1e-3 N takes,
+and its default-tolerance timing and deviation are reported beside it.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from rfmpc.srb import BodyState, rk4_step
 CONTROL_DT_S = 0.01
 PHYSICS_DT_S = 0.001
 SWING_HEIGHT_M = 0.06
+CLARABEL_AGREEMENT_OPTIONS = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
 
 
 @dataclass(frozen=True)
@@ -84,7 +89,7 @@ def trot_operating_points(config: MPCConfig, ticks: int) -> list[OperatingPoint]
     return points
 
 
-def naive_update(config: MPCConfig, point: OperatingPoint) -> np.ndarray:
+def naive_update(config: MPCConfig, point: OperatingPoint, **clarabel_options: float) -> np.ndarray:
     """The authors' pipeline for one tick: linearize, build the sparse QP, solve cold with Clarabel."""
     state, reference, robot = point.state, point.reference, PANTHER
     r_op = state.R_world_from_body
@@ -108,7 +113,14 @@ def naive_update(config: MPCConfig, point: OperatingPoint) -> np.ndarray:
         config, a, b, d, x0, x_ref, reference.forces_world.reshape(-1, 12), u_op, fz_max
     )
     solution = qpsolvers.solve_qp(
-        problem.P, problem.q, problem.G, problem.h, problem.A, problem.b, solver="clarabel"
+        problem.P,
+        problem.q,
+        problem.G,
+        problem.h,
+        problem.A,
+        problem.b,
+        solver="clarabel",
+        **clarabel_options,
     )
     if solution is None:
         return np.full((4, 3), np.nan)
@@ -120,37 +132,47 @@ def _percentiles_us(samples_s: list[float]) -> tuple[float, float]:
     return float(np.percentile(values, 50)), float(np.percentile(values, 99))
 
 
+def _timed(update, points: list[OperatingPoint]) -> tuple[list[float], np.ndarray]:
+    """Wall time [s] of ``update(point)`` per point, and the (K, 4, 3) forces it returned."""
+    times, forces = [], []
+    for point in points:
+        start = time.perf_counter()
+        forces.append(update(point))
+        times.append(time.perf_counter() - start)
+    return times, np.asarray(forces)
+
+
 def benchmark_horizon(horizon: int, ticks: int) -> dict[str, float]:
     """Time ours and naive over the same ``ticks`` operating points at horizon N."""
     config = replace(SIM_TROT_WALK, horizon=horizon)
     points = trot_operating_points(config, ticks)
     mpc = RFMPC(config, PANTHER)
-    ours_s, naive_s, ours_forces, naive_forces, stance_counts = [], [], [], [], []
-    for point in points:
-        mpc.reset(point.u_op)
-        start = time.perf_counter()
+
+    def ours(point: OperatingPoint) -> np.ndarray:
+        if not np.array_equal(mpc.u_op, point.u_op):  # the replay reproduces the recording exactly
+            mpc.reset(point.u_op)
         result = mpc.update(point.state, point.p_feet_world, point.reference)
-        ours_s.append(time.perf_counter() - start)
-        ours_forces.append(result.forces_world if result.ok else np.full((4, 3), np.nan))
-        stance_counts.append(int(point.reference.contact[0].sum()))
-    for point in points:
-        start = time.perf_counter()
-        naive_forces.append(naive_update(config, point))
-        naive_s.append(time.perf_counter() - start)
+        return result.forces_world if result.ok else np.full((4, 3), np.nan)
+
+    ours_s, ours_forces = _timed(ours, points)
+    naive_s, naive_forces = _timed(lambda p: naive_update(config, p, **CLARABEL_AGREEMENT_OPTIONS), points)
+    default_s, default_forces = _timed(lambda p: naive_update(config, p), points)
     ours_p50, ours_p99 = _percentiles_us(ours_s)
     naive_p50, naive_p99 = _percentiles_us(naive_s)
-    difference = np.abs(np.asarray(ours_forces) - np.asarray(naive_forces))
-    counts = np.bincount(stance_counts, minlength=5)
+    default_p50, _ = _percentiles_us(default_s)
+    stance_now = np.bincount([int(p.reference.contact[0].sum()) for p in points], minlength=5)
     return {
         "ticks": len(points),
-        "ticks_with_2_4_stance_legs": [int(counts[2]), int(counts[4])],
+        "ticks_with_2_and_4_stance_legs": [int(stance_now[2]), int(stance_now[4])],
         "ours_p50_us": round(ours_p50, 1),
         "ours_p99_us": round(ours_p99, 1),
         "naive_p50_us": round(naive_p50, 1),
         "naive_p99_us": round(naive_p99, 1),
         "ratio_p50": round(naive_p50 / ours_p50, 2),
         "ratio_p99": round(naive_p99 / ours_p99, 2),
-        "max_force_diff_N": float(np.nanmax(difference)) if np.isfinite(difference).all() else float("inf"),
+        "max_force_diff_N": float(np.max(np.abs(ours_forces - naive_forces))),
+        "naive_default_tol_p50_us": round(default_p50, 1),
+        "naive_default_tol_max_force_diff_N": float(np.max(np.abs(ours_forces - default_forces))),
     }
 
 
@@ -167,13 +189,25 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         print(json.dumps(results))
         return
-    print(f"{'':4} {'ours p50':>10} {'ours p99':>10} {'naive p50':>10} {'naive p99':>10} {'ratio':>7} {'max |dF|':>10}")
+    header = (
+        "",
+        "ours p50",
+        "ours p99",
+        "naive p50",
+        "naive p99",
+        "ratio p50",
+        "max |dF|",
+        "naive@default p50",
+    )
+    print("{:4} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>18}".format(*header))
     for key in ("N6", "N10"):
         r = results[key]
         print(
             f"{key:4} {r['ours_p50_us']:>8.0f}us {r['ours_p99_us']:>8.0f}us {r['naive_p50_us']:>8.0f}us "
-            f"{r['naive_p99_us']:>8.0f}us {r['ratio_p50']:>7.1f} {r['max_force_diff_N']:>9.1e}N"
+            f"{r['naive_p99_us']:>8.0f}us {r['ratio_p50']:>10.1f} {r['max_force_diff_N']:>9.1e}N "
+            f"{r['naive_default_tol_p50_us']:>16.0f}us"
         )
+    print(f"{results['N6']['ticks']} trot operating points per horizon; {results['machine']}")
 
 
 if __name__ == "__main__":

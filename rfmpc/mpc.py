@@ -18,6 +18,7 @@ import numpy as np
 from rfmpc import so3
 from rfmpc.config import Linearization, MPCConfig
 from rfmpc.errors import ShapeError
+from rfmpc.euler import rotation_from_euler_zyx
 from rfmpc.linearize import AffineModelWorkspace, chart_transition
 from rfmpc.qp import CondensedQP, CondensedQPBuilder
 from rfmpc.reference import HorizonReference
@@ -36,7 +37,8 @@ class MPCResult:
         planned_forces_world: (N, 4, 3) the optimal force plan (the fallback repeated when not ok).
         predicted_states: (N, 12) predicted x_1..x_N in the MPC coordinates (NaN-free; zeros when
             not ok), with xi relative to ``chart_rotations``.
-        chart_rotations: (N, 3, 3) the rotation each predicted xi_k is expressed about.
+        chart_rotations: (N, 3, 3) the rotation each predicted xi_k is expressed about; None for
+            the Euler-angle baseline, whose states hold Z-Y-X angles instead of xi.
         iterations: solver iterations (-1 where the backend does not say).
         solve_time_s: time in the QP solver [s]; total_time_s: linearize + build + solve [s].
     """
@@ -45,7 +47,7 @@ class MPCResult:
     forces_world: np.ndarray
     planned_forces_world: np.ndarray
     predicted_states: np.ndarray
-    chart_rotations: np.ndarray
+    chart_rotations: np.ndarray | None
     iterations: int
     solve_time_s: float
     total_time_s: float
@@ -56,7 +58,13 @@ class MPCResult:
         return self.status is QPStatus.SOLVED
 
     def predicted_rotations(self) -> np.ndarray:
-        """(N, 3, 3) predicted R_k = R_chart,k (I + hat(xi_k)) (eq. 5): not exactly on SO(3)."""
+        """(N, 3, 3) predicted orientations.
+
+        RF-MPC: R_k = R_chart,k (I + hat(xi_k)) (eq. 5), not exactly on SO(3). EA-MPC
+        (``chart_rotations`` None): the rotations of the predicted Z-Y-X Euler angles.
+        """
+        if self.chart_rotations is None:
+            return np.stack([rotation_from_euler_zyx(angles) for angles in self.predicted_states[:, 6:9]])
         xi = self.predicted_states[:, 6:9]
         return np.stack([r @ (np.eye(3) + so3.hat(x)) for r, x in zip(self.chart_rotations, xi)])
 
@@ -66,8 +74,11 @@ def _check_array(name: str, value: np.ndarray, shape: tuple[int, ...]) -> None:
         raise ShapeError(f"{name} must have shape {shape}, got {value.shape}")
 
 
-class RFMPC:
-    """The RF-MPC controller: holds the operating-point force u_op, the QP builder and the solver.
+class ConvexMPC:
+    """What every force-planning MPC of this package shares: u_op, QP builder, solver, fallback.
+
+    Subclasses provide :meth:`_build`, the model and targets of one update; this class checks the
+    inputs, solves, updates u_op only on success and otherwise returns the documented fallback.
 
     Args:
         config: horizon, weights and constraints (e.g. :data:`rfmpc.config.SIM_TROT_WALK`).
@@ -81,8 +92,8 @@ class RFMPC:
         self.robot = robot
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self._builder = CondensedQPBuilder(config)
-        self._model = AffineModelWorkspace(robot.mass_kg, robot.inertia_matrix, config.dt_pred_s)
         self._u_op = np.zeros((4, 3))
+        self._last_plan = np.zeros((config.horizon, 4, 3))
         self.reset()
 
     @property
@@ -92,6 +103,7 @@ class RFMPC:
 
     def reset(self, u_op: np.ndarray | None = None) -> None:
         """Set u_op (default: the weight shared by four legs, M g / 4 each, vertical)."""
+        self._last_plan = np.zeros((self.config.horizon, 4, 3))
         if u_op is None:
             self._u_op[:] = 0.0
             self._u_op[:, 2] = 0.25 * self.robot.mass_kg * GRAVITY_MPS2
@@ -111,16 +123,16 @@ class RFMPC:
         for name in ("p_com_world", "v_com_world", "omega_body"):
             _check_array(f"reference.{name}", getattr(reference, name), (n + 1, 3))
         _check_array("state.R_world_from_body", state.R_world_from_body, (3, 3))
+        for name in ("p_com_world", "v_com_world", "omega_body"):
+            _check_array(f"state.{name}", getattr(state, name), (3,))
 
     def _inputs_finite(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> bool:
-        # A sum is NaN or infinite exactly when some term is: one cheap check per array.
-        total = (
-            state.p_com_world.sum() + state.v_com_world.sum() + state.R_world_from_body.sum()
-            + state.omega_body.sum() + p_feet_world.sum() + reference.p_com_world.sum()
-            + reference.v_com_world.sum() + reference.R_world_from_body.sum()
-            + reference.omega_body.sum() + reference.forces_world.sum()
+        arrays = (
+            state.p_com_world, state.v_com_world, state.R_world_from_body, state.omega_body, p_feet_world,
+            reference.p_com_world, reference.v_com_world, reference.R_world_from_body, reference.omega_body,
+            reference.forces_world,
         )  # fmt: skip
-        return bool(np.isfinite(total))
+        return bool(np.isfinite(np.concatenate([a.ravel() for a in arrays])).all())
 
     def update(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> MPCResult:
         """One MPC tick. Shapes are checked (ShapeError); non-finite values give INVALID_INPUT."""
@@ -128,15 +140,13 @@ class RFMPC:
         self._check_inputs(state, p_feet_world, reference)
         if not self._inputs_finite(state, p_feet_world, reference):
             return self._fallback(reference, QPStatus.INVALID_INPUT, 0.0, -1, start)
-        if self.config.linearization is Linearization.OPERATING_POINT:
-            qp, charts = self._build_operating_point(state, p_feet_world, reference)
-        else:
-            qp, charts = self._build_reference(state, p_feet_world, reference)
-        output = self.solver.solve(qp)
+        qp, charts = self._build(state, p_feet_world, reference)
+        output = self.solver.solve(qp, self._last_plan.reshape(-1)[qp.force_index])
         if output.x is None or not np.isfinite(qp.H).all():
             return self._fallback(reference, output.status, output.solve_time_s, output.iterations, start)
         plan = qp.plan(output.x, self.config.horizon)
         self._u_op[:] = plan[0]
+        self._last_plan = plan
         return MPCResult(
             status=QPStatus.SOLVED,
             forces_world=plan[0].copy(),
@@ -148,6 +158,12 @@ class RFMPC:
             total_time_s=time.perf_counter() - start,
         )
 
+    def _build(
+        self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference
+    ) -> tuple[CondensedQP, np.ndarray | None]:
+        """The QP of this update and the chart rotations of its predicted xi (None: Euler angles)."""
+        raise NotImplementedError
+
     def _targets(self, reference: HorizonReference, xi_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.config.horizon
         x_ref = np.empty((n, 12))
@@ -157,6 +173,46 @@ class RFMPC:
         x_ref[:, 9:12] = reference.omega_body[1:]
         fz_max = self.config.fz_max_factor * reference.forces_world[:, :, 2]
         return x_ref, fz_max
+
+    def _fallback(
+        self, reference: HorizonReference, status: QPStatus, solve_time: float, iterations: int, start: float
+    ) -> MPCResult:
+        n = self.config.horizon
+        contact_now = reference.contact[0]
+        held = np.where(np.abs(self._u_op).sum(axis=1, keepdims=True) > 0.0, self._u_op, 0.0)
+        desired = np.nan_to_num(reference.forces_world[0], nan=0.0, posinf=0.0, neginf=0.0)
+        has_force = np.abs(held).sum(axis=1) > 0.0
+        forces = np.where((contact_now & has_force)[:, None], held, 0.0)
+        forces = np.where((contact_now & ~has_force)[:, None], desired, forces)
+        return MPCResult(
+            status=status,
+            forces_world=forces,
+            planned_forces_world=np.broadcast_to(forces, (n, 4, 3)).copy(),
+            predicted_states=np.zeros((n, 12)),
+            chart_rotations=np.broadcast_to(np.eye(3), (n, 3, 3)),
+            iterations=iterations,
+            solve_time_s=solve_time,
+            total_time_s=time.perf_counter() - start,
+        )
+
+
+class RFMPC(ConvexMPC):
+    """The RF-MPC controller of the paper: rotation-matrix SRB model, variation-based linearization.
+
+    ``config.linearization`` picks scheme 2 (about the operating point, default) or scheme 1
+    (about the reference); see :class:`ConvexMPC` for the arguments.
+    """
+
+    def __init__(self, config: MPCConfig, robot: RobotParams = PANTHER, solver: str | QPSolver = "proxsuite"):
+        super().__init__(config, robot, solver)
+        self._model = AffineModelWorkspace(robot.mass_kg, robot.inertia_matrix, config.dt_pred_s)
+
+    def _build(
+        self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference
+    ) -> tuple[CondensedQP, np.ndarray]:
+        if self.config.linearization is Linearization.OPERATING_POINT:
+            return self._build_operating_point(state, p_feet_world, reference)
+        return self._build_reference(state, p_feet_world, reference)
 
     def _build_operating_point(
         self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference
@@ -202,24 +258,3 @@ class RFMPC:
         u_ref = reference.forces_world.reshape(n, 12)
         qp = self._builder.build(a_seq, b_seq, c_seq, x0, x_ref, u_ref, active, fz_max)
         return qp, rotations[1:]
-
-    def _fallback(
-        self, reference: HorizonReference, status: QPStatus, solve_time: float, iterations: int, start: float
-    ) -> MPCResult:
-        n = self.config.horizon
-        contact_now = reference.contact[0]
-        held = np.where(np.abs(self._u_op).sum(axis=1, keepdims=True) > 0.0, self._u_op, 0.0)
-        desired = np.nan_to_num(reference.forces_world[0], nan=0.0, posinf=0.0, neginf=0.0)
-        has_force = np.abs(held).sum(axis=1) > 0.0
-        forces = np.where((contact_now & has_force)[:, None], held, 0.0)
-        forces = np.where((contact_now & ~has_force)[:, None], desired, forces)
-        return MPCResult(
-            status=status,
-            forces_world=forces,
-            planned_forces_world=np.broadcast_to(forces, (n, 4, 3)).copy(),
-            predicted_states=np.zeros((n, 12)),
-            chart_rotations=np.broadcast_to(np.eye(3), (n, 3, 3)),
-            iterations=iterations,
-            solve_time_s=solve_time,
-            total_time_s=time.perf_counter() - start,
-        )

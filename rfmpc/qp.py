@@ -23,6 +23,7 @@ import numpy as np
 
 from rfmpc.config import ForceConstraint, MPCConfig
 
+_ZERO_FORCE_N = 1e-9  # a normal-force bound at or below this pins the force at zero
 NX = 12
 NU = 12
 INFINITE_BOUND = 1e20  # proxsuite and qpsolvers treat |bound| >= 1e20 as absent
@@ -104,10 +105,16 @@ class CondensedQPBuilder:
             self._leg_rows = np.eye(3)
 
     def active_legs(self, contact: np.ndarray, fz_max: np.ndarray) -> np.ndarray:
-        """(N, 4) bool of leg-steps that get force variables: in stance with a non-empty u_z range."""
+        """(N, 4) bool of leg-steps that get force variables.
+
+        Pyramid mode: stance leg-steps whose normal-force bound fz_max is positive; a bound of zero
+        (swing, or a zero reference force as at the start of a bounding stance) pins the force at
+        zero, which elimination does exactly. ``fz_min_N`` applies to the remaining leg-steps, so
+        fz_min_N > fz_max there is a genuinely infeasible problem and is reported as such.
+        """
         if self.config.force_constraint is ForceConstraint.BOX:
             return contact
-        return contact & (fz_max > self.config.fz_min_N + 1e-9)
+        return contact & (fz_max > _ZERO_FORCE_N)
 
     def _pattern(self, active: np.ndarray) -> _Pattern:
         key = active.tobytes()
@@ -198,9 +205,10 @@ class CondensedQPBuilder:
         weighted = s * self._q_diag[:, None]
         hessian = s.T @ weighted
         hessian.flat[:: hessian.shape[0] + 1] += pattern.r_diag
-        gradient = weighted.T @ (free_flat - x_ref.reshape(-1)) - pattern.r_diag * u_ref.reshape(-1)[
-            pattern.force_index
-        ]
+        gradient = (
+            weighted.T @ (free_flat - x_ref.reshape(-1))
+            - pattern.r_diag * u_ref.reshape(-1)[pattern.force_index]
+        )
         matrix, lower, upper = self._constraint_data(pattern.n_stance)
         if self.config.force_constraint is ForceConstraint.PYRAMID:
             upper = upper.copy()

@@ -60,12 +60,14 @@ def build_sparse_qp(
     b_eq[:12] += A @ x0
 
     mu = config.mu
-    leg_rows = np.array([[1, 0, -mu], [-1, 0, -mu], [0, 1, -mu], [0, -1, -mu], [0, 0, 1], [0, 0, -1]], dtype=float)
+    leg_rows = np.array(
+        [[1, 0, -mu], [-1, 0, -mu], [0, 1, -mu], [0, -1, -mu], [0, 0, 1], [0, 0, -1]], dtype=float
+    )
     per_step = sp.hstack([sp.kron(sp.identity(4), leg_rows), sp.csc_matrix((24, 12))])
     g_ineq = sp.block_diag([per_step] * n, format="csc")
     ux, uy, uz = u_op[0::3], u_op[1::3], u_op[2::3]
-    # Leg-steps whose u_z range is empty are held at zero (the condensed form drops them).
-    inactive = fz_max <= config.fz_min_N + 1e-9
+    # Leg-steps with a zero normal-force bound are held at zero (the condensed form drops them).
+    inactive = fz_max <= 1e-9
     fz_upper = np.where(inactive, 0.0, fz_max)
     fz_lower = np.where(inactive, 0.0, config.fz_min_N)
     h_ineq = np.concatenate(

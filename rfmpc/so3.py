@@ -106,6 +106,10 @@ def rot_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+_SKEW_PLUS = np.array([7, 2, 3])
+_SKEW_MINUS = np.array([5, 6, 1])
+
+
 def log_many(rotations: np.ndarray) -> np.ndarray:
     """(K, 3, 3) rotation matrices -> (K, 3) rotation vectors, vectorised :func:`log`.
 
@@ -113,8 +117,9 @@ def log_many(rotations: np.ndarray) -> np.ndarray:
     the symmetric part, fall back to :func:`log` one by one.
     """
     r = np.asarray(rotations, dtype=float)
-    cos_angle = 0.5 * (r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2] - 1.0)
-    skew = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    flat = r.reshape(-1, 9)
+    cos_angle = 0.5 * (flat[:, 0] + flat[:, 4] + flat[:, 8] - 1.0)
+    skew = flat[:, _SKEW_PLUS] - flat[:, _SKEW_MINUS]  # (R32 - R23, R13 - R31, R21 - R12)
     sin_angle = 0.5 * np.sqrt((skew * skew).sum(axis=1))
     angle = np.arctan2(sin_angle, cos_angle)
     scale = np.where(angle < _SMALL_ANGLE, 0.5, angle / (2.0 * np.maximum(sin_angle, 1e-300)))

@@ -13,6 +13,7 @@ from enum import StrEnum
 import numpy as np
 import proxsuite
 import qpsolvers
+import scipy.sparse as sp
 
 from rfmpc.errors import ConfigError
 from rfmpc.qp import INFINITE_BOUND, CondensedQP
@@ -61,19 +62,32 @@ class ProxsuiteSolver:
     (so a new contact pattern costs no spike), and on the trot benchmark the solves were as fast
     and the forces within 2e-4 N of a 1e-10-tolerance solution at ``eps_abs=1e-8``.
 
+    The iteration caps bound the worst case (an infeasible problem) to at most
+    ``max_iter * max_iter_inner`` inner iterations (an infeasible N = 7 pose problem: 930 iterations,
+    28 ms on this project's 2-core machine, instead of 22 s with proxsuite's defaults); on the
+    trot benchmark a solve takes at most 10 outer and 19 inner iterations.
+
     Args:
         eps_abs: absolute tolerance on the primal and dual residuals.
-        max_iter: iteration cap; hitting it is reported as :attr:`QPStatus.MAX_ITER`.
+        max_iter: cap on proxsuite's outer (augmented-Lagrangian) iterations.
+        max_iter_inner: cap on its inner iterations per outer one; either cap is reported as
+            :attr:`QPStatus.MAX_ITER`.
         precondition: compute proxsuite's Ruiz equilibration when a solver is built.
     """
 
     name = "proxsuite"
 
-    def __init__(self, eps_abs: float = 1e-8, max_iter: int = 1000, precondition: bool = False) -> None:
-        if not eps_abs > 0.0 or max_iter < 1:
-            raise ConfigError(f"ProxsuiteSolver needs eps_abs > 0 and max_iter >= 1, got {eps_abs}, {max_iter}")
+    def __init__(
+        self, eps_abs: float = 1e-8, max_iter: int = 30, max_iter_inner: int = 30, precondition: bool = False
+    ) -> None:
+        if not eps_abs > 0.0 or max_iter < 1 or max_iter_inner < 1:
+            raise ConfigError(
+                f"ProxsuiteSolver needs eps_abs > 0 and iteration caps >= 1, got {eps_abs}, {max_iter}, "
+                f"{max_iter_inner}"
+            )
         self.eps_abs = float(eps_abs)
         self.max_iter = int(max_iter)
+        self.max_iter_inner = int(max_iter_inner)
         self.precondition = bool(precondition)
         self._solvers: dict[int, proxsuite.proxqp.dense.QP] = {}
 
@@ -83,19 +97,28 @@ class ProxsuiteSolver:
         solver.settings.eps_abs = self.eps_abs
         solver.settings.eps_rel = 0.0
         solver.settings.max_iter = self.max_iter
+        solver.settings.max_iter_in = self.max_iter_inner
         solver.settings.verbose = False
         solver.init(qp.H, qp.g, None, None, qp.C, qp.l, qp.u, compute_preconditioner=self.precondition)
         return solver
 
-    def solve(self, qp: CondensedQP) -> SolverOutput:
-        """Solve ``qp``; never raises for numerical trouble."""
+    def solve(self, qp: CondensedQP, x_guess: np.ndarray | None = None) -> SolverOutput:
+        """Solve ``qp``; never raises for numerical trouble.
+
+        ``x_guess`` (n,), e.g. the previous tick's plan on this tick's variables, seeds a solver
+        that is new for this problem size (the others warm-start from their own last result).
+        """
         start = time.perf_counter()
         if qp.H.shape[0] == 0:
             return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
         solver = self._solvers.get(qp.n_stance)
         if solver is None:
             solver = self._new_solver(qp)
-            solver.solve()
+            if x_guess is not None and np.isfinite(x_guess).all():
+                solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
+                solver.solve(x_guess, None, None)
+            else:
+                solver.solve()
         else:
             x_prev, z_prev = solver.results.x.copy(), solver.results.z.copy()
             solver.update(H=qp.H, g=qp.g, l=qp.l, u=qp.u, update_preconditioner=False)
@@ -134,18 +157,19 @@ class QpsolversSolver:
         self.name = name
         self.options = options
 
-    def solve(self, qp: CondensedQP) -> SolverOutput:
-        """Solve ``qp``; any solver error becomes a failed status."""
+    def solve(self, qp: CondensedQP, x_guess: np.ndarray | None = None) -> SolverOutput:
+        """Solve ``qp``; any solver error becomes a failed status (``x_guess`` is not used)."""
         start = time.perf_counter()
         if qp.H.shape[0] == 0:
             return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
         has_upper = qp.u < INFINITE_BOUND
         has_lower = qp.l > -INFINITE_BOUND
+        hessian = qp.H
+        inequalities = np.vstack([qp.C[has_upper], -qp.C[has_lower]])
+        if self.name in qpsolvers.sparse_solvers and self.name not in qpsolvers.dense_solvers:
+            hessian, inequalities = sp.csc_matrix(hessian), sp.csc_matrix(inequalities)
         problem = qpsolvers.Problem(
-            qp.H,
-            qp.g,
-            G=np.vstack([qp.C[has_upper], -qp.C[has_lower]]),
-            h=np.concatenate([qp.u[has_upper], -qp.l[has_lower]]),
+            hessian, qp.g, G=inequalities, h=np.concatenate([qp.u[has_upper], -qp.l[has_lower]])
         )
         try:
             solution = qpsolvers.solve_problem(problem, solver=self.name, **self.options)
