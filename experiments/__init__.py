@@ -1,0 +1,1 @@
+"""Reproductions of the paper's numerical results and demos, one module per study."""

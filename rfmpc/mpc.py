@@ -93,7 +93,6 @@ class ConvexMPC:
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self._builder = CondensedQPBuilder(config)
         self._u_op = np.zeros((4, 3))
-        self._last_plan = np.zeros((config.horizon, 4, 3))
         self.reset()
 
     @property
@@ -103,7 +102,6 @@ class ConvexMPC:
 
     def reset(self, u_op: np.ndarray | None = None) -> None:
         """Set u_op (default: the weight shared by four legs, M g / 4 each, vertical)."""
-        self._last_plan = np.zeros((self.config.horizon, 4, 3))
         if u_op is None:
             self._u_op[:] = 0.0
             self._u_op[:, 2] = 0.25 * self.robot.mass_kg * GRAVITY_MPS2
@@ -141,12 +139,11 @@ class ConvexMPC:
         if not self._inputs_finite(state, p_feet_world, reference):
             return self._fallback(reference, QPStatus.INVALID_INPUT, 0.0, -1, start)
         qp, charts = self._build(state, p_feet_world, reference)
-        output = self.solver.solve(qp, self._last_plan.reshape(-1)[qp.force_index])
+        output = self.solver.solve(qp)
         if output.x is None or not np.isfinite(qp.H).all():
             return self._fallback(reference, output.status, output.solve_time_s, output.iterations, start)
         plan = qp.plan(output.x, self.config.horizon)
         self._u_op[:] = plan[0]
-        self._last_plan = plan
         return MPCResult(
             status=QPStatus.SOLVED,
             forces_world=plan[0].copy(),

@@ -102,23 +102,17 @@ class ProxsuiteSolver:
         solver.init(qp.H, qp.g, None, None, qp.C, qp.l, qp.u, compute_preconditioner=self.precondition)
         return solver
 
-    def solve(self, qp: CondensedQP, x_guess: np.ndarray | None = None) -> SolverOutput:
-        """Solve ``qp``; never raises for numerical trouble.
-
-        ``x_guess`` (n,), e.g. the previous tick's plan on this tick's variables, seeds a solver
-        that is new for this problem size (the others warm-start from their own last result).
-        """
+    def solve(self, qp: CondensedQP) -> SolverOutput:
+        """Solve ``qp``; never raises for numerical trouble."""
         start = time.perf_counter()
         if qp.H.shape[0] == 0:
             return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
         solver = self._solvers.get(qp.n_stance)
         if solver is None:
+            # Cold: seeding a new solver with a primal guess and no duals (tried: the previous
+            # tick's plan) left proxsuite 0.8 slow on every later warm start, 0.7 ms instead of 0.2.
             solver = self._new_solver(qp)
-            if x_guess is not None and np.isfinite(x_guess).all():
-                solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
-                solver.solve(x_guess, None, None)
-            else:
-                solver.solve()
+            solver.solve()
         else:
             x_prev, z_prev = solver.results.x.copy(), solver.results.z.copy()
             solver.update(H=qp.H, g=qp.g, l=qp.l, u=qp.u, update_preconditioner=False)
@@ -157,8 +151,8 @@ class QpsolversSolver:
         self.name = name
         self.options = options
 
-    def solve(self, qp: CondensedQP, x_guess: np.ndarray | None = None) -> SolverOutput:
-        """Solve ``qp``; any solver error becomes a failed status (``x_guess`` is not used)."""
+    def solve(self, qp: CondensedQP) -> SolverOutput:
+        """Solve ``qp``; any solver error becomes a failed status."""
         start = time.perf_counter()
         if qp.H.shape[0] == 0:
             return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)

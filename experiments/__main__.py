@@ -1,0 +1,22 @@
+"""``python -m experiments <study> [options]``: runs one study and writes its metrics and plots."""
+
+from __future__ import annotations
+
+import sys
+
+from experiments import pose_demo
+
+STUDIES = {"pose-demo": pose_demo.main}
+
+
+def main() -> None:
+    """Dispatch to a study by name."""
+    if len(sys.argv) < 2 or sys.argv[1] not in STUDIES:
+        names = ", ".join(sorted(STUDIES))
+        print(f"usage: python -m experiments <study> [options]; studies: {names}", file=sys.stderr)
+        raise SystemExit(2)
+    STUDIES[sys.argv[1]](sys.argv[2:])
+
+
+if __name__ == "__main__":
+    main()
