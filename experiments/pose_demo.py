@@ -116,7 +116,9 @@ def summarize(series: dict[str, np.ndarray], hold_s: float) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> None:
     """``python -m experiments pose-demo --out DIR [--hold S]``."""
-    parser = argparse.ArgumentParser(prog="python -m experiments pose-demo", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments pose-demo", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/pose-demo"), help="output folder")
     parser.add_argument("--hold", type=float, default=1.0, help="seconds per commanded pose (> 0)")
     args = parser.parse_args(argv)

@@ -12,7 +12,7 @@ N = 10, through
 timing each full update, and checks that both give the same first-step forces. Clarabel at its
 default tolerances (1e-8 relative gap) is 3e-3 N away from the exact optimum here, because the force
 cost R = 0.1 makes the objective flat in some directions; the naive pipeline therefore runs with its
-tolerances at 1e-10 (:data:`CLARABEL_AGREEMENT_OPTIONS`), which is what agreement within 1e-3 N takes,
+tolerances at 1e-11 (:data:`CLARABEL_AGREEMENT_OPTIONS`), which is what agreement within 1e-3 N takes,
 and its default-tolerance timing and deviation are reported beside it.
 """
 
@@ -41,7 +41,7 @@ from rfmpc.srb import BodyState, rk4_step
 CONTROL_DT_S = 0.01
 PHYSICS_DT_S = 0.001
 SWING_HEIGHT_M = 0.06
-CLARABEL_AGREEMENT_OPTIONS = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+CLARABEL_AGREEMENT_OPTIONS = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11}
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ an infeasible or failed problem. The status says what happened and ``x`` is fini
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -166,7 +167,11 @@ class QpsolversSolver:
             hessian, qp.g, G=inequalities, h=np.concatenate([qp.u[has_upper], -qp.l[has_lower]])
         )
         try:
-            solution = qpsolvers.solve_problem(problem, solver=self.name, **self.options)
+            # The backend's own warnings (e.g. "terminated with status PrimalInfeasible") would be
+            # printed from inside the control loop; the returned status carries that information.
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                solution = qpsolvers.solve_problem(problem, solver=self.name, **self.options)
         except Exception:
             return SolverOutput(None, QPStatus.FAILED, -1, time.perf_counter() - start)
         x = solution.x
