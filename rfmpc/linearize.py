@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from rfmpc import so3
+from rfmpc.errors import ShapeError
 from rfmpc.srb import GRAVITY_WORLD
 
 _I3 = np.eye(3)
@@ -106,20 +107,33 @@ def discrete_affine(
         u_op: (4, 3) operating-point ground-reaction forces in {S} [N].
         p_feet: (4, 3) foot positions in {S} [m]; lever arms r_i = p_feet[i] - p_op.
         mass: M [kg].
-        inertia_body: (3, 3) I_B in {B} [kg m^2].
+        inertia_body: (3, 3) I_B in {B}, or its (3,) principal moments [kg m^2].
         dt: prediction step [s].
 
     Returns:
         A (12, 12), B (12, 12), d (12,) with x+ = A x + B du + d, du = u - u_op.
+
+    Raises:
+        ShapeError: an argument has the wrong shape or is not finite.
     """
-    workspace = AffineModelWorkspace(mass, inertia_body, dt)
-    return workspace.update(
-        np.asarray(R_op, dtype=float),
-        np.asarray(omega_op, dtype=float),
-        np.asarray(p_op, dtype=float),
-        np.asarray(u_op, dtype=float),
-        np.asarray(p_feet, dtype=float),
-    )
+    inertia = np.asarray(inertia_body, dtype=float)
+    if inertia.shape == (3,):
+        inertia = np.diag(inertia)
+    arrays = {
+        "R_op": (np.asarray(R_op, dtype=float), (3, 3)),
+        "omega_op": (np.asarray(omega_op, dtype=float), (3,)),
+        "p_op": (np.asarray(p_op, dtype=float), (3,)),
+        "u_op": (np.asarray(u_op, dtype=float), (4, 3)),
+        "p_feet": (np.asarray(p_feet, dtype=float), (4, 3)),
+        "inertia_body": (inertia, (3, 3)),
+    }
+    for name, (value, shape) in arrays.items():
+        if value.shape != shape or not np.isfinite(value).all():
+            raise ShapeError(f"{name} must be a finite array of shape {shape}, got shape {value.shape}")
+    if not (np.isfinite(mass) and mass > 0.0 and np.isfinite(dt) and dt > 0.0):
+        raise ShapeError(f"mass and dt must be positive and finite, got {mass!r}, {dt!r}")
+    workspace = AffineModelWorkspace(mass, inertia, dt)
+    return workspace.update(*(arrays[name][0] for name in ("R_op", "omega_op", "p_op", "u_op", "p_feet")))
 
 
 def chart_transition(R_from: np.ndarray, R_to: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,11 +1,13 @@
 """The MPC quadratic program of eqs. 27-39 in condensed form, swing-leg forces eliminated.
 
-Why condensed: with the states substituted out, the QP has only the stance-leg forces as
-variables (36-72 at N = 6 in a trot, versus 144 variables and 72 equalities in the sparse form
-of eq. 38) and a diagonal-free but small dense Hessian, which suits a persistent dense proxsuite
-solver. Measured on this project's 2-core machine (``python -m rfmpc.bench``): condensed build +
-dense proxsuite solve beats the sparse form solved by proxsuite's sparse backend or by Clarabel
-by a wide margin at N = 6 and N = 10; the condensing itself is N small matrix products.
+Why condensed (measured on this project's 2-core machine, walking trot, 200-300 ticks): with the
+states substituted out, the QP has only the stance-leg forces as variables (36-72 at N = 6 in a
+trot, versus 144 variables and 72 equalities in the sparse form of eq. 38). The full update
+(linearize + condense + dense proxsuite solve) takes 0.36-0.42 ms p50 at N = 6 and 1.2-1.5 ms at
+N = 10 (``python -m rfmpc.bench``). The sparse form on one persistent, warm-started proxsuite
+*sparse* solver needs 2.6 ms p50 (N = 6) and 7.5 ms (N = 10) for the solve alone, plus ~3 ms to
+build it with scipy.sparse, and its zero-width swing boxes led it to forces up to 19 N off the
+optimum (``python benchmarks/condensed_vs_sparse.py``). Condensing costs N small matrix products.
 
 Why eliminate swing legs: a swing leg's normal force box 0 <= u_z <= 0 is degenerate and breaks
 active-set solvers (notes section 2.7); without its variables every solver sees a regular problem.

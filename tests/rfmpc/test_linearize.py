@@ -100,3 +100,21 @@ def test_workspace_reuse_gives_the_same_model_as_fresh_arrays():
         reused = workspace.update(*point)
         for a, b in zip(fresh, reused):
             np.testing.assert_array_equal(a, b)
+
+
+def test_principal_moments_are_accepted_and_bad_shapes_rejected():
+    rng = np.random.default_rng(12)
+    point = random_operating_point(rng)
+    full = discrete_affine(*point, MASS, INERTIA, 0.02)
+    moments = discrete_affine(*point, MASS, np.diag(INERTIA), 0.02)
+    for a, b in zip(full, moments):
+        np.testing.assert_array_equal(a, b)
+    from rfmpc.errors import ShapeError
+
+    R_op, omega_op, p_op, u_op, p_feet = point
+    with pytest.raises(ShapeError, match="p_feet"):
+        discrete_affine(R_op, omega_op, p_op, u_op, p_feet[:3], MASS, INERTIA, 0.02)
+    with pytest.raises(ShapeError, match="omega_op"):
+        discrete_affine(R_op, np.array([np.nan, 0, 0]), p_op, u_op, p_feet, MASS, INERTIA, 0.02)
+    with pytest.raises(ShapeError, match="dt"):
+        discrete_affine(R_op, omega_op, p_op, u_op, p_feet, MASS, INERTIA, 0.0)
