@@ -16,12 +16,10 @@ import numpy as np
 import proxsuite
 import scipy.sparse as sp
 
-from rfmpc import so3
 from rfmpc.bench import trot_operating_points
 from rfmpc.config import SIM_TROT_WALK
-from rfmpc.linearize import discrete_affine
 from rfmpc.mpc import RFMPC
-from rfmpc.qp_sparse import build_sparse_qp, first_step_forces
+from rfmpc.qp_sparse import first_step_forces, sparse_qp_at_operating_point
 from rfmpc.robot import PANTHER
 
 
@@ -36,21 +34,10 @@ def main(ticks: int = 200) -> None:
         for point in trot_operating_points(config, ticks):
             state, reference = point.state, point.reference
             start = time.perf_counter()
-            r_op = state.R_world_from_body
-            a, b, d = discrete_affine(
-                r_op, state.omega_body, state.p_com_world, point.u_op, point.p_feet_world,
-                PANTHER.mass_kg, PANTHER.inertia_matrix, config.dt_pred_s,
-            )  # fmt: skip
-            x0 = np.concatenate([state.p_com_world, state.v_com_world, np.zeros(3), state.omega_body])
-            xi_target = -so3.log_many(reference.R_world_from_body[1:].transpose(0, 2, 1) @ r_op)
-            x_ref = np.concatenate(
-                [reference.p_com_world[1:], reference.v_com_world[1:], xi_target, reference.omega_body[1:]], 1
+            problem = sparse_qp_at_operating_point(
+                config, PANTHER, state, point.p_feet_world, reference, point.u_op
             )
-            fz_max = config.fz_max_factor * reference.forces_world[:, :, 2]
             u_op = point.u_op.reshape(-1)
-            problem = build_sparse_qp(
-                config, a, b, d, x0, x_ref, reference.forces_world.reshape(-1, 12), u_op, fz_max
-            )
             hessian, eq, ineq = sp.csc_matrix(problem.P), sp.csc_matrix(problem.A), sp.csc_matrix(problem.G)
             lower = np.full(ineq.shape[0], -1e20)
             middle = time.perf_counter()

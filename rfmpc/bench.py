@@ -27,13 +27,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 import qpsolvers
 
-from rfmpc import so3
 from rfmpc.config import SIM_TROT_WALK, MPCConfig
 from rfmpc.foothold import capture_point_footholds
 from rfmpc.gait import WALKING_TROT, GaitSchedule
-from rfmpc.linearize import discrete_affine
 from rfmpc.mpc import RFMPC
-from rfmpc.qp_sparse import build_sparse_qp, first_step_forces
+from rfmpc.qp_sparse import first_step_forces, sparse_qp_at_operating_point
 from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState, rk4_step
@@ -91,26 +89,8 @@ def trot_operating_points(config: MPCConfig, ticks: int) -> list[OperatingPoint]
 
 def naive_update(config: MPCConfig, point: OperatingPoint, **clarabel_options: float) -> np.ndarray:
     """The authors' pipeline for one tick: linearize, build the sparse QP, solve cold with Clarabel."""
-    state, reference, robot = point.state, point.reference, PANTHER
-    r_op = state.R_world_from_body
-    a, b, d = discrete_affine(
-        r_op, state.omega_body, state.p_com_world, point.u_op, point.p_feet_world,
-        robot.mass_kg, robot.inertia_matrix, config.dt_pred_s,
-    )  # fmt: skip
-    x0 = np.concatenate([state.p_com_world, state.v_com_world, np.zeros(3), state.omega_body])
-    x_ref = np.concatenate(
-        [
-            reference.p_com_world[1:],
-            reference.v_com_world[1:],
-            -np.stack([so3.log(rd.T @ r_op) for rd in reference.R_world_from_body[1:]]),
-            reference.omega_body[1:],
-        ],
-        axis=1,
-    )
-    fz_max = config.fz_max_factor * reference.forces_world[:, :, 2]
-    u_op = point.u_op.reshape(-1)
-    problem = build_sparse_qp(
-        config, a, b, d, x0, x_ref, reference.forces_world.reshape(-1, 12), u_op, fz_max
+    problem = sparse_qp_at_operating_point(
+        config, PANTHER, point.state, point.p_feet_world, point.reference, point.u_op
     )
     solution = qpsolvers.solve_qp(
         problem.P,
@@ -124,7 +104,7 @@ def naive_update(config: MPCConfig, point: OperatingPoint, **clarabel_options: f
     )
     if solution is None:
         return np.full((4, 3), np.nan)
-    return first_step_forces(solution, u_op)
+    return first_step_forces(solution, point.u_op.reshape(-1))
 
 
 def _percentiles_us(samples_s: list[float]) -> tuple[float, float]:

@@ -13,7 +13,12 @@ import numpy as np
 import qpsolvers
 import scipy.sparse as sp
 
+from rfmpc import so3
 from rfmpc.config import MPCConfig
+from rfmpc.linearize import discrete_affine
+from rfmpc.reference import HorizonReference
+from rfmpc.robot import RobotParams
+from rfmpc.srb import BodyState
 
 
 def build_sparse_qp(
@@ -91,3 +96,27 @@ def build_sparse_qp(
 def first_step_forces(solution: np.ndarray, u_op: np.ndarray) -> np.ndarray:
     """(24N,) sparse-QP solution -> (4, 3) first-step forces u_op + du_0 [N]."""
     return (u_op + solution[:12]).reshape(4, 3)
+
+
+def sparse_qp_at_operating_point(
+    config: MPCConfig,
+    robot: RobotParams,
+    state: BodyState,
+    p_feet_world: np.ndarray,
+    reference: HorizonReference,
+    u_op: np.ndarray,
+) -> qpsolvers.Problem:
+    """The whole scheme-2 update in the authors' form: linearize at (state, u_op (4, 3)), build sparse."""
+    r_op = state.R_world_from_body
+    a, b, d = discrete_affine(
+        r_op, state.omega_body, state.p_com_world, u_op, p_feet_world,
+        robot.mass_kg, robot.inertia_matrix, config.dt_pred_s,
+    )  # fmt: skip
+    x0 = np.concatenate([state.p_com_world, state.v_com_world, np.zeros(3), state.omega_body])
+    xi_target = -np.stack([so3.log(rd.T @ r_op) for rd in reference.R_world_from_body[1:]])
+    x_ref = np.concatenate(
+        [reference.p_com_world[1:], reference.v_com_world[1:], xi_target, reference.omega_body[1:]], axis=1
+    )
+    fz_max = config.fz_max_factor * reference.forces_world[:, :, 2]
+    forces_ref = reference.forces_world.reshape(-1, 12)
+    return build_sparse_qp(config, a, b, d, x0, x_ref, forces_ref, np.asarray(u_op).reshape(-1), fz_max)

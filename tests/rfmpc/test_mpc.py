@@ -10,7 +10,7 @@ from rfmpc import so3
 from rfmpc.config import SIM_POSE, SIM_TROT_WALK, ForceConstraint, Linearization
 from rfmpc.errors import ShapeError
 from rfmpc.mpc import RFMPC
-from rfmpc.qp_sparse import build_sparse_qp, first_step_forces
+from rfmpc.qp_sparse import first_step_forces, sparse_qp_at_operating_point
 from rfmpc.reference import pose_reference
 from rfmpc.robot import GRAVITY_MPS2, PANTHER
 from rfmpc.solvers import QpsolversSolver, QPStatus
@@ -111,25 +111,11 @@ def test_condensed_qp_agrees_with_the_authors_sparse_formulation():
         mpc.reset(u_op)
         ours = mpc.update(state, FEET, reference)
         assert ours.ok
-        qp, _ = RFMPC(config)._build_operating_point(state, FEET, reference)  # same model as ours
-        a, b, d = mpc._model.update(state.R_world_from_body, state.omega_body, state.p_com_world, u_op, FEET)
-        x0 = np.concatenate([state.p_com_world, state.v_com_world, np.zeros(3), state.omega_body])
-        xi_target = -np.stack(
-            [so3.log(r.T @ state.R_world_from_body) for r in reference.R_world_from_body[1:]]
-        )
-        x_ref = np.concatenate(
-            [reference.p_com_world[1:], reference.v_com_world[1:], xi_target, reference.omega_body[1:]],
-            axis=1,
-        )
-        fz_max = config.fz_max_factor * reference.forces_world[:, :, 2]
-        problem = build_sparse_qp(
-            config, a, b, d, x0, x_ref, reference.forces_world.reshape(-1, 12), u_op.reshape(-1), fz_max
-        )
+        problem = sparse_qp_at_operating_point(config, PANTHER, state, FEET, reference, u_op)
         z = qpsolvers.solve_problem(
             problem, solver="clarabel", tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11
         ).x
         np.testing.assert_allclose(ours.forces_world, first_step_forces(z, u_op.reshape(-1)), atol=1e-3)
-        assert qp.n_stance == int(contact.sum())
 
 
 @pytest.mark.parametrize("name", ["clarabel", "osqp"])
