@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import sys
 
-from experiments import pose_demo
+from experiments import pose_demo, singularity_sweep, trot
 
-STUDIES = {"pose-demo": pose_demo.main}
+STUDIES = {
+    "pose-demo": pose_demo.main,
+    "singularity-sweep": singularity_sweep.main,
+    "trot": trot.main,
+}
 
 
 def main() -> None:

@@ -1,0 +1,91 @@
+"""The nonlinear single-rigid-body plant of the paper's numerical studies (Sec. III, eq. 4).
+
+Integrates eq. 4 with fixed-step RKMK4 (``rfmpc.srb.rk4_step``, R exactly on SO(3)) under
+zero-order-hold forces. Feet are kinematic, as in the authors' code: stance feet stay where they
+touched down, swing feet go where the controller puts them and are projected onto the ground at
+touchdown. Ground-reaction forces are applied only on legs in stance; the plant has no contact
+model of its own (the MPC's constraints are the only unilaterality), as in the paper's simulations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfmpc.robot import RobotParams
+from rfmpc.so3 import rot_y
+from rfmpc.srb import BodyState, ExternalWrench, rk4_step
+
+
+@dataclass(frozen=True)
+class GroundPlane:
+    """A ground plane through ``point_world`` (3,) with unit ``normal_world`` (3,)."""
+
+    point_world: np.ndarray
+    normal_world: np.ndarray
+
+    @staticmethod
+    def flat() -> GroundPlane:
+        """The level ground z = 0."""
+        return GroundPlane(np.zeros(3), np.array([0.0, 0.0, 1.0]))
+
+    @staticmethod
+    def slope(angle_rad: float) -> GroundPlane:
+        """Ground through the origin rising toward +x by ``angle_rad`` (a rotation about -y)."""
+        return GroundPlane(np.zeros(3), rot_y(-angle_rad) @ np.array([0.0, 0.0, 1.0]))
+
+    def project(self, points_world: np.ndarray) -> np.ndarray:
+        """(K, 3) points moved along the normal onto the plane."""
+        height = (points_world - self.point_world) @ self.normal_world
+        return points_world - height[:, None] * self.normal_world
+
+    def height(self, points_world: np.ndarray) -> np.ndarray:
+        """(K,) signed distances of points above the plane [m]."""
+        return (points_world - self.point_world) @ self.normal_world
+
+
+class SRBSimulator:
+    """The SRB body with four kinematic feet.
+
+    Args:
+        robot: mass and inertia.
+        state: initial body state.
+        p_feet_world: (4, 3) initial feet (projected onto the ground).
+        physics_dt_s: integration step [s] (1 ms or finer in the studies).
+        ground: the ground plane.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        state: BodyState,
+        p_feet_world: np.ndarray,
+        physics_dt_s: float = 1e-3,
+        ground: GroundPlane | None = None,
+    ) -> None:
+        self.robot = robot
+        self.ground = GroundPlane.flat() if ground is None else ground
+        self.physics_dt_s = float(physics_dt_s)
+        self.state = state
+        self.feet = self.ground.project(np.array(p_feet_world, dtype=float))
+        self.t = 0.0
+        self._stance = np.ones(4, dtype=bool)
+
+    def step(
+        self,
+        forces_world: np.ndarray,
+        stance: np.ndarray,
+        swing_feet_world: np.ndarray,
+        external: ExternalWrench | None = None,
+    ) -> None:
+        """Advance one physics step with (4, 3) forces on the (4,) stance legs."""
+        touchdown = stance & ~self._stance
+        swing = ~stance
+        self.feet[swing] = swing_feet_world[swing]
+        if touchdown.any():
+            self.feet[touchdown] = self.ground.project(swing_feet_world[touchdown])
+        self._stance = stance.copy()
+        applied = np.where(stance[:, None], forces_world, 0.0)
+        self.state = rk4_step(self.state, applied, self.feet, self.robot, self.physics_dt_s, external)
+        self.t += self.physics_dt_s

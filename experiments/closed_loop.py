@@ -1,0 +1,97 @@
+"""The closed loop of every study: a controller at its MPC rate, the SRB plant at 1 kHz, and a log."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from envs.srb_sim import SRBSimulator
+from rfmpc import so3
+from rfmpc.locomotion import LocomotionController
+from rfmpc.srb import ExternalWrench
+
+Disturbance = Callable[[float], ExternalWrench | None]
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """Per-control-tick time series of one run (K ticks).
+
+    Attributes:
+        t: (K,) [s]; p, v: (K, 3) CoM position and velocity; R: (K, 3, 3); omega: (K, 3) body.
+        p_d, v_d: (K, 3) and R_d: (K, 3, 3), omega_d: (K, 3): the reference at the tick.
+        forces: (K, 4, 3) commanded forces; ok: (K,) bool QP solved; solve_ms: (K,) MPC update time.
+        predicted_R: (K, N, 3, 3) the MPC's predicted rotations (eq. 5), for the Phi metric (eq. 45).
+        external: (K, 3) the disturbance force at the tick [N].
+        survived: the run ended without a fall or a non-finite state.
+    """
+
+    t: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    R: np.ndarray
+    omega: np.ndarray
+    p_d: np.ndarray
+    v_d: np.ndarray
+    R_d: np.ndarray
+    omega_d: np.ndarray
+    forces: np.ndarray
+    ok: np.ndarray
+    solve_ms: np.ndarray
+    predicted_R: np.ndarray
+    external: np.ndarray
+    survived: bool
+
+    def orientation_error(self) -> np.ndarray:
+        """(K, 3) log(R_d^T R)^vee, eq. 44 [rad]."""
+        return so3.log_many(np.transpose(self.R_d, (0, 2, 1)) @ self.R)
+
+
+def fallen(sim: SRBSimulator) -> bool:
+    """The body is down or gone: non-finite state, CoM below 5 cm above the ground, or upside down."""
+    state = sim.state
+    if not state.is_finite():
+        return True
+    height = float(sim.ground.height(state.p_com_world[None])[0])
+    up = state.R_world_from_body[:, 2] @ sim.ground.normal_world
+    return height < 0.05 or up < 0.0
+
+
+def run(
+    controller: LocomotionController,
+    sim: SRBSimulator,
+    duration_s: float,
+    control_dt_s: float,
+    disturbance: Disturbance | None = None,
+    fall_check: Callable[[SRBSimulator], bool] = fallen,
+) -> Rollout:
+    """Run the loop for ``duration_s``, stopping early (not surviving) if ``fall_check`` fires."""
+    substeps = max(1, round(control_dt_s / sim.physics_dt_s))
+    ticks = round(duration_s / control_dt_s)
+    names = ("t", "p", "v", "R", "omega", "p_d", "v_d", "R_d", "omega_d", "forces", "ok", "solve_ms")
+    log: dict[str, list] = {name: [] for name in (*names, "predicted_R", "external")}
+    survived = True
+    for _ in range(ticks):
+        t, state = sim.t, sim.state
+        command = controller.update(t, state, sim.feet)
+        reference = command.reference
+        wrench = disturbance(t) if disturbance is not None else None
+        values = (
+            t, state.p_com_world, state.v_com_world, state.R_world_from_body, state.omega_body,
+            reference.p_com_world[0], reference.v_com_world[0], reference.R_world_from_body[0],
+            reference.omega_body[0], command.mpc.forces_world, command.mpc.ok, 1e3 * command.mpc.total_time_s,
+        )  # fmt: skip
+        for name, value in zip(names, values):
+            log[name].append(value)
+        log["predicted_R"].append(command.mpc.predicted_rotations())
+        log["external"].append(np.zeros(3) if wrench is None else wrench.force_world)
+        for _ in range(substeps):
+            wrench = disturbance(sim.t) if disturbance is not None else None
+            sim.step(command.mpc.forces_world, controller.in_stance(sim.t), command.swing_feet_world, wrench)
+        if fall_check(sim):
+            survived = False
+            break
+    arrays = {name: np.asarray(values) for name, values in log.items()}
+    return Rollout(**arrays, survived=survived)

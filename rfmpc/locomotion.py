@@ -1,0 +1,181 @@
+"""The locomotion controller: gait FSM + references + MPC + footholds + swing-foot trajectories.
+
+One :class:`LocomotionController` drives any body it is given measured states of (the SRB plant of
+the paper's studies now; the multibody robot later): per MPC tick it samples the contact schedule
+over the horizon, asks its reference source for the horizon reference, runs the MPC and plans the
+swing feet toward the capture-point footholds (eq. 50).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from rfmpc.bound_reference import BoundingPlan
+from rfmpc.foothold import capture_point_footholds
+from rfmpc.gait import GaitSchedule
+from rfmpc.mpc import ConvexMPC, MPCResult
+from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference, pose_reference
+from rfmpc.robot import RobotParams
+from rfmpc.so3 import rot_y, rot_z
+from rfmpc.srb import BodyState
+
+
+class ReferenceSource(Protocol):
+    """Anything that turns a contact schedule into a :class:`HorizonReference`."""
+
+    def horizon(
+        self, t_s: float, contact: np.ndarray, dt_pred_s: float, state: BodyState, p_feet_world: np.ndarray
+    ) -> HorizonReference:
+        """Reference over the horizon for an update at ``t_s`` (N, 4 contact schedule)."""
+        ...
+
+
+class RampReference:
+    """:class:`VelocityRampReference` as a :class:`ReferenceSource` (trot and other periodic gaits)."""
+
+    def __init__(self, ramp: VelocityRampReference) -> None:
+        self.ramp = ramp
+
+    def horizon(
+        self, t_s: float, contact: np.ndarray, dt_pred_s: float, state: BodyState, p_feet_world: np.ndarray
+    ) -> HorizonReference:
+        """The ramp's reference; state and feet are not needed."""
+        return self.ramp.horizon(t_s, contact, dt_pred_s)
+
+
+class PoseReference:
+    """A constant commanded pose as a :class:`ReferenceSource` (pose and balance control)."""
+
+    def __init__(self, p_com_world: np.ndarray, R_world_from_body: np.ndarray, robot: RobotParams) -> None:
+        self.p_com_world = np.asarray(p_com_world, dtype=float)
+        self.R_world_from_body = np.asarray(R_world_from_body, dtype=float)
+        self.robot = robot
+
+    def horizon(
+        self, t_s: float, contact: np.ndarray, dt_pred_s: float, state: BodyState, p_feet_world: np.ndarray
+    ) -> HorizonReference:
+        """The pose, held still, with the weight shared over the stance legs."""
+        return pose_reference(self.p_com_world, self.R_world_from_body, contact, self.robot)
+
+
+class BoundingReference:
+    """The impulse-scaled Bezier bound (notes section 4.3) with an x-y velocity ramp.
+
+    Height, pitch and their rates follow :class:`BoundingPlan` over the bound cycle, which starts
+    with the front stance at ``t0_s``; x and y follow a constant-acceleration ramp (the authors' code
+    hard-codes 1 m/s^2); per-leg forces are the plan's pair wrench split over the stance feet as in
+    the code, using the current CoM and feet.
+    """
+
+    def __init__(
+        self, plan: BoundingPlan, robot: RobotParams, command: PlanarCommand, accel_mps2: float = 1.0, t0_s=0.0
+    ) -> None:
+        self.plan = plan
+        self.t0_s = float(t0_s)
+        self.ramp = VelocityRampReference(robot, command, t0_s=t0_s, accel_mps2=accel_mps2)
+
+    def horizon(
+        self, t_s: float, contact: np.ndarray, dt_pred_s: float, state: BodyState, p_feet_world: np.ndarray
+    ) -> HorizonReference:
+        """Plan-driven vertical and pitch reference, ramp-driven planar motion."""
+        planar = self.ramp.horizon(t_s, contact, dt_pred_s)
+        n = contact.shape[0]
+        cycle_times = t_s - self.t0_s + dt_pred_s * np.arange(n + 1)
+        z, z_dot = self.plan.vertical(cycle_times)
+        pitch, pitch_rate = self.plan.pitch(cycle_times)
+        p = planar.p_com_world.copy()
+        v = planar.v_com_world.copy()
+        p[:, 2], v[:, 2] = z, z_dot
+        yaw = np.arctan2(planar.R_world_from_body[:, 1, 0], planar.R_world_from_body[:, 0, 0])
+        rotations = np.stack([rot_z(psi) @ rot_y(theta) for psi, theta in zip(yaw, pitch)])
+        omega = planar.omega_body.copy()
+        omega[:, 1] = pitch_rate
+        forces = self.plan.leg_forces(
+            cycle_times[:-1], state.p_com_world[0], p_feet_world[:, 0], com_height_m=z[:-1]
+        )
+        return HorizonReference(p, v, rotations, omega, forces, planar.contact)
+
+
+def swing_foot_position(liftoff: np.ndarray, target: np.ndarray, progress: np.ndarray, height_m: float):
+    """(K, 3) swing-foot positions: straight in x-y, a parabolic arc of apex ``height_m`` in z.
+
+    ``progress`` (K,) in [0, 1] is the swing phase (0 at lift-off, 1 at touchdown on ``target``).
+    """
+    s = np.clip(progress, 0.0, 1.0)[:, None]
+    position = liftoff + s * (target - liftoff)
+    position[:, 2] += 4.0 * height_m * s[:, 0] * (1.0 - s[:, 0])
+    return position
+
+
+@dataclass(frozen=True)
+class LocomotionCommand:
+    """What the controller asks of the body for the next control period.
+
+    Attributes:
+        mpc: the MPC update (forces_world (4, 3) for the legs in stance).
+        swing_feet_world: (4, 3) desired foot positions now; stance legs keep their measured feet.
+        reference: the horizon reference the MPC tracked.
+    """
+
+    mpc: MPCResult
+    swing_feet_world: np.ndarray
+    reference: HorizonReference
+
+
+class LocomotionController:
+    """Gait schedule, reference source and MPC in one loop (paper Sec. IV, Fig. 8).
+
+    Args:
+        mpc: an :class:`rfmpc.mpc.RFMPC` or :class:`rfmpc.eampc.EAMPC`.
+        gait: the time-based contact schedule.
+        reference: the reference source (ramp, bound, ...).
+        robot: geometry for the footholds.
+        foothold_gain: k of eq. 50 (paper 0.5).
+        swing_height_m: apex of the swing-foot arc [m].
+    """
+
+    def __init__(
+        self,
+        mpc: ConvexMPC,
+        gait: GaitSchedule,
+        reference: ReferenceSource,
+        robot: RobotParams,
+        foothold_gain: float = 0.5,
+        swing_height_m: float = 0.06,
+    ) -> None:
+        self.mpc = mpc
+        self.gait = gait
+        self.reference = reference
+        self.robot = robot
+        self.foothold_gain = foothold_gain
+        self.swing_height_m = swing_height_m
+        self._liftoff = robot.nominal_feet_world()
+        self._was_stance = np.ones(4, dtype=bool)
+
+    def in_stance(self, t_s: float) -> np.ndarray:
+        """(4,) bool: which legs the schedule has in stance at ``t_s``."""
+        return self.gait.in_stance(t_s)
+
+    def update(self, t_s: float, state: BodyState, p_feet_world: np.ndarray) -> LocomotionCommand:
+        """One control tick at ``t_s`` from the measured body state and feet (4, 3)."""
+        config = self.mpc.config
+        contact = self.gait.contact_schedule(t_s, config.horizon, config.dt_pred_s)
+        reference = self.reference.horizon(t_s, contact, config.dt_pred_s, state, p_feet_world)
+        result = self.mpc.update(state, p_feet_world, reference)
+        stance = contact[0]
+        lifted = self._was_stance & ~stance
+        self._liftoff[lifted] = p_feet_world[lifted]
+        self._was_stance = stance
+        feet = p_feet_world.copy()
+        swing = ~stance
+        if swing.any():
+            targets = capture_point_footholds(
+                state, reference.v_com_world[0], self.gait.params.stance_s, self.robot, self.foothold_gain
+            )
+            progress = self.gait.swing_progress(t_s)[swing]
+            feet[swing] = swing_foot_position(self._liftoff[swing], targets[swing], progress, self.swing_height_m)
+        return LocomotionCommand(result, feet, reference)
+
