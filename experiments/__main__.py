@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import sys
 
-from experiments import pose_demo, singularity_sweep, trot
+from experiments import bound, linearization_schemes, pose_demo, singularity_sweep, trot
 
 STUDIES = {
+    "bound": bound.main,
+    "linearization-schemes": linearization_schemes.main,
     "pose-demo": pose_demo.main,
     "singularity-sweep": singularity_sweep.main,
     "trot": trot.main,

@@ -71,7 +71,12 @@ class BoundingReference:
     """
 
     def __init__(
-        self, plan: BoundingPlan, robot: RobotParams, command: PlanarCommand, accel_mps2: float = 1.0, t0_s=0.0
+        self,
+        plan: BoundingPlan,
+        robot: RobotParams,
+        command: PlanarCommand,
+        accel_mps2: float = 1.0,
+        t0_s=0.0,
     ) -> None:
         self.plan = plan
         self.t0_s = float(t0_s)
@@ -176,6 +181,7 @@ class LocomotionController:
                 state, reference.v_com_world[0], self.gait.params.stance_s, self.robot, self.foothold_gain
             )
             progress = self.gait.swing_progress(t_s)[swing]
-            feet[swing] = swing_foot_position(self._liftoff[swing], targets[swing], progress, self.swing_height_m)
+            feet[swing] = swing_foot_position(
+                self._liftoff[swing], targets[swing], progress, self.swing_height_m
+            )
         return LocomotionCommand(result, feet, reference)
-
