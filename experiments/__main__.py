@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from experiments import bound, linearization_schemes, pose_demo, singularity_sweep, trot
+from experiments import bound, linearization_schemes, pose_demo, singularity_sweep, trot, twist_jump
 
 STUDIES = {
     "bound": bound.main,
@@ -12,6 +12,7 @@ STUDIES = {
     "pose-demo": pose_demo.main,
     "singularity-sweep": singularity_sweep.main,
     "trot": trot.main,
+    "twist-jump": twist_jump.main,
 }
 
 

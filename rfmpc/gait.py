@@ -210,6 +210,11 @@ class GaitSchedule:
         return self._t0
 
     @property
+    def stance_duration_s(self) -> float:
+        """T_st of the gait [s] (what the foothold heuristic of eq. 50 needs)."""
+        return self._params.stance_s
+
+    @property
     def cycle_start_s(self) -> np.ndarray:
         """(4,) absolute time [s] at which each leg's periodic cycle starts, t0 + offsets * T."""
         return self._starts.copy()

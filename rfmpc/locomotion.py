@@ -15,12 +15,32 @@ import numpy as np
 
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.foothold import capture_point_footholds
-from rfmpc.gait import GaitSchedule
 from rfmpc.mpc import ConvexMPC, MPCResult
 from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference, pose_reference
 from rfmpc.robot import RobotParams
 from rfmpc.so3 import rot_y, rot_z
 from rfmpc.srb import BodyState
+
+
+class ContactPlan(Protocol):
+    """A contact schedule: :class:`rfmpc.gait.GaitSchedule` or an aperiodic phase sequence."""
+
+    @property
+    def stance_duration_s(self) -> float:
+        """Nominal stance duration T_st for the footholds of eq. 50 [s]."""
+        ...
+
+    def in_stance(self, t: float) -> np.ndarray:
+        """(4,) bool legs in stance at ``t``."""
+        ...
+
+    def swing_progress(self, t: float) -> np.ndarray:
+        """(4,) swing phase in [0, 1] (0 for stance legs)."""
+        ...
+
+    def contact_schedule(self, t: float, n_steps: int, dt_s: float) -> np.ndarray:
+        """(n_steps, 4) bool stance at t + k dt_s."""
+        ...
 
 
 class ReferenceSource(Protocol):
@@ -135,7 +155,7 @@ class LocomotionController:
 
     Args:
         mpc: an :class:`rfmpc.mpc.RFMPC` or :class:`rfmpc.eampc.EAMPC`.
-        gait: the time-based contact schedule.
+        gait: the contact schedule (a gait, or an aperiodic phase sequence).
         reference: the reference source (ramp, bound, ...).
         robot: geometry for the footholds.
         foothold_gain: k of eq. 50 (paper 0.5).
@@ -145,7 +165,7 @@ class LocomotionController:
     def __init__(
         self,
         mpc: ConvexMPC,
-        gait: GaitSchedule,
+        gait: ContactPlan,
         reference: ReferenceSource,
         robot: RobotParams,
         foothold_gain: float = 0.5,
@@ -178,7 +198,7 @@ class LocomotionController:
         swing = ~stance
         if swing.any():
             targets = capture_point_footholds(
-                state, reference.v_com_world[0], self.gait.params.stance_s, self.robot, self.foothold_gain
+                state, reference.v_com_world[0], self.gait.stance_duration_s, self.robot, self.foothold_gain
             )
             progress = self.gait.swing_progress(t_s)[swing]
             feet[swing] = swing_foot_position(
