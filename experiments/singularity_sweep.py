@@ -10,7 +10,8 @@ pose runs 0.5 s; the CoM deviation |p - p_d| at the end is recorded against the 
 RF-MPC, EA-MPC with the full Euler-rate map, and EA-MPC with Di Carlo's yaw-only map (the MIT
 convex MPC the paper compares with). The paper's claim: RF-MPC stays accurate at every pose,
 EA-MPC degrades once alpha < ~0.3 rad. ``--start-tilt-rad`` starts from a rolled and yawed pose
-instead of level.
+instead of level; ``--beyond`` commands R_s Ry(+alpha) instead, poses past the singular one, whose
+Z-Y-X angles flip to roll = yaw = pi, so the controllers must rotate through the singularity.
 """
 
 from __future__ import annotations
@@ -59,11 +60,11 @@ def never_fallen(_sim: SRBSimulator) -> bool:
 
 
 def run_pose(
-    controller_name: str, alpha: float, seconds: float, start_tilt_rad: float = 0.0
+    controller_name: str, alpha: float, seconds: float, start_tilt_rad: float = 0.0, beyond: bool = False
 ) -> dict[str, float]:
     """One commanded pose; CoM deviation at the end and its maximum over the run [m]."""
     robot = PANTHER
-    target_R = SINGULAR_POSE @ so3.rot_y(-alpha)
+    target_R = SINGULAR_POSE @ so3.rot_y(alpha if beyond else -alpha)
     start = BodyState.standing(robot, so3.exp(np.array([start_tilt_rad, 0.0, start_tilt_rad])))
     reference = PoseReference(start.p_com_world, target_R, robot)
     controller = LocomotionController(CONTROLLERS[controller_name](), GaitSchedule(STAND), reference, robot)
@@ -128,13 +129,14 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--poses", type=int, default=21, help="poses from alpha = 0 to pi/2 - 1 (>= 2)")
     parser.add_argument("--seconds", type=float, default=0.5, help="simulated time per pose [s]")
     parser.add_argument("--start-tilt-rad", type=float, default=0.0, help="initial roll and yaw [rad]")
+    parser.add_argument("--beyond", action="store_true", help="poses past the singular one (R_s Ry(+alpha))")
     args = parser.parse_args(argv)
     if args.poses < 2 or not args.seconds > 0:
         parser.error("--poses must be >= 2 and --seconds positive")
     start = time.perf_counter()
     alphas = np.linspace(0.0, MAX_ALPHA_RAD, args.poses)
     rows = {
-        name: [run_pose(name, float(a), args.seconds, args.start_tilt_rad) for a in alphas]
+        name: [run_pose(name, float(a), args.seconds, args.start_tilt_rad, args.beyond) for a in alphas]
         for name in CONTROLLERS
     }
     metrics = summarize(rows)

@@ -28,8 +28,8 @@ import numpy as np
 import qpsolvers
 
 from rfmpc.config import SIM_TROT_WALK, MPCConfig
-from rfmpc.foothold import capture_point_footholds
 from rfmpc.gait import WALKING_TROT, GaitSchedule
+from rfmpc.locomotion import LocomotionController, RampReference
 from rfmpc.mpc import RFMPC
 from rfmpc.qp_sparse import first_step_forces, sparse_qp_at_operating_point
 from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference
@@ -38,7 +38,7 @@ from rfmpc.srb import BodyState, rk4_step
 
 CONTROL_DT_S = 0.01
 PHYSICS_DT_S = 0.001
-SWING_HEIGHT_M = 0.06
+FOOTHOLD_GAIN = 0.8  # the authors' code's variant of eq. 50, as in the paper studies
 CLARABEL_AGREEMENT_OPTIONS = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11}
 
 
@@ -53,36 +53,29 @@ class OperatingPoint:
 
 
 def trot_operating_points(config: MPCConfig, ticks: int) -> list[OperatingPoint]:
-    """Closed-loop walking trot of the SRB model; the MPC inputs of ``ticks`` consecutive ticks."""
+    """Closed-loop walking trot of the SRB model; the MPC inputs of ``ticks`` consecutive ticks.
+
+    The :class:`rfmpc.locomotion.LocomotionController` of the paper studies (authors' foothold gain
+    0.8) on the RKMK4 body with kinematic feet: stance feet stay put, swing feet follow the plan.
+    """
     robot = PANTHER
     gait = GaitSchedule(WALKING_TROT, t0_s=0.0)
-    command = PlanarCommand(vx=0.5)
-    ramp = VelocityRampReference(robot, command, accel_mps2=0.5)
-    mpc = RFMPC(config, robot)
+    ramp = VelocityRampReference(robot, PlanarCommand(vx=0.5), accel_mps2=0.5)
+    controller = LocomotionController(RFMPC(config, robot), gait, RampReference(ramp), robot, FOOTHOLD_GAIN)
     state = BodyState.standing(robot)
     feet = robot.nominal_feet_world()
-    liftoff = feet.copy()
-    was_stance = np.ones(4, dtype=bool)
     substeps = round(CONTROL_DT_S / PHYSICS_DT_S)
     points = []
     for tick in range(ticks):
         t = tick * CONTROL_DT_S
-        contact = gait.contact_schedule(t, config.horizon, config.dt_pred_s)
-        reference = ramp.horizon(t, contact, config.dt_pred_s)
-        points.append(OperatingPoint(state, feet.copy(), reference, mpc.u_op))
-        result = mpc.update(state, feet, reference)
+        u_op = controller.mpc.u_op
+        command = controller.update(t, state, feet)
+        points.append(OperatingPoint(state, feet.copy(), command.reference, u_op))
         for sub in range(substeps):
-            t_sub = t + sub * PHYSICS_DT_S
-            stance = gait.in_stance(t_sub)
-            liftoff[was_stance & ~stance] = feet[was_stance & ~stance]
-            was_stance = stance
-            progress = gait.swing_progress(t_sub)
-            target = capture_point_footholds(state, reference.v_com_world[0], WALKING_TROT.stance_s, robot)
-            swing = ~stance
-            feet[swing] = liftoff[swing] + progress[swing, None] * (target[swing] - liftoff[swing])
-            feet[swing, 2] = 4.0 * SWING_HEIGHT_M * progress[swing] * (1.0 - progress[swing])
+            stance = gait.in_stance(t + sub * PHYSICS_DT_S)
+            feet[~stance] = command.swing_feet_world[~stance]
             feet[stance, 2] = 0.0
-            forces = np.where(stance[:, None], result.forces_world, 0.0)
+            forces = np.where(stance[:, None], command.mpc.forces_world, 0.0)
             state = rk4_step(state, forces, feet, robot, PHYSICS_DT_S)
     return points
 

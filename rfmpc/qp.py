@@ -3,7 +3,7 @@
 Why condensed (measured on this project's 2-core machine, walking trot, 200-300 ticks): with the
 states substituted out, the QP has only the stance-leg forces as variables (36-72 at N = 6 in a
 trot, versus 144 variables and 72 equalities in the sparse form of eq. 38). The full update
-(linearize + condense + dense proxsuite solve) takes 0.36-0.42 ms p50 at N = 6 and 1.2-1.5 ms at
+(linearize + condense + dense proxsuite solve) takes 0.34-0.42 ms p50 at N = 6 and 1.2-1.5 ms at
 N = 10 (``python -m rfmpc.bench``). The sparse form on one persistent, warm-started proxsuite
 *sparse* solver needs 2.0-2.6 ms p50 (N = 6) and 7.5 ms (N = 10) for the solve alone, plus ~3 ms to
 build it with scipy.sparse, and its zero-width swing boxes led it to forces up to 19 N off the

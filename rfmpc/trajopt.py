@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rfmpc.gait import TIME_EPS_S
 from rfmpc.robot import PANTHER, RobotParams
 from rfmpc.so3 import rot_y, rot_z
 from rfmpc.srb import BodyState, rk4_step
@@ -69,7 +70,7 @@ class TwistJumpSpec:
 
     def phase_of(self, t_s: np.ndarray | float) -> np.ndarray:
         """0 (four legs), 1 (hind legs) or 2 (flight) at times ``t_s``."""
-        t = np.asarray(t_s, dtype=float)
+        t = np.asarray(t_s, dtype=float) + TIME_EPS_S  # as the gait FSM: on a switch is after it
         return np.where(t < self.four_leg_s, 0, np.where(t < self.four_leg_s + self.hind_s, 1, 2))
 
     def contact(self, t_s: np.ndarray | float) -> np.ndarray:

@@ -15,7 +15,7 @@ def load(path):
 
 
 def test_every_study_is_registered():
-    expected = {"pose-demo", "singularity-sweep", "trot", "bound", "linearization-schemes"}
+    expected = {"pose-demo", "singularity-sweep", "trot", "bound", "linearization-schemes", "twist-jump"}
     assert expected <= set(STUDIES)
 
 
@@ -85,3 +85,14 @@ def test_full_scheme_comparison_scheme_two_recovers_scheme_one_fails(tmp_path):
     assert metrics["scheme2"]["survived"]
     assert not metrics["scheme1"]["survived"]
     assert metrics["scheme1"]["mean_phi"] > 3 * metrics["scheme2"]["mean_phi"]
+
+
+def test_twist_jump_runs_all_three_controllers(tmp_path):
+    from experiments import twist_jump
+
+    metrics = twist_jump.main(["--out", str(tmp_path)])
+    for name in ("open_loop", "rfmpc", "eampc"):
+        assert set(metrics[name]) >= {"max_ep_m", "max_eR_rad", "min_kappa_inv", "landed"}
+    assert metrics["open_loop"]["max_eR_rad"] < 1e-9  # the reference is the open-loop plant itself
+    assert metrics["rfmpc"]["min_kappa_inv"] < 0.1
+    assert (tmp_path / "twist_jump.png").exists()
