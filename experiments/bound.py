@@ -10,7 +10,6 @@ The paper's claim: the motion converges to a periodic orbit and tracks 2.5 m/s.
 
 from __future__ import annotations
 
-import argparse
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,8 +145,7 @@ def plot(rollout: Rollout, plan: BoundingPlan, out: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments bound --out DIR [--vx V --seconds S --code-params]``."""
-    parser = argparse.ArgumentParser(prog="python -m experiments bound", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("runs/bound"))
+    parser = report.study_parser("bound", __doc__)
     parser.add_argument("--vx", type=float, default=2.5, help="forward velocity command [m/s]")
     parser.add_argument("--seconds", type=float, default=5.0, help="simulated time [s]")
     parser.add_argument("--code-params", action="store_true", help="the authors' code's bound parameters")

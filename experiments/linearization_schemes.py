@@ -10,7 +10,6 @@ eq. 45. The paper's claim: scheme 2 recovers, scheme 1 fails.
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
@@ -99,10 +98,7 @@ def plot(rollouts: dict[str, Rollout], phis: dict[str, np.ndarray], out: Path) -
 
 def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments linearization-schemes --out DIR [--disturbance-N F --seconds S]``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments linearization-schemes", description=__doc__.splitlines()[0]
-    )
-    parser.add_argument("--out", type=Path, default=Path("runs/linearization-schemes"))
+    parser = report.study_parser("linearization-schemes", __doc__)
     parser.add_argument("--disturbance-N", type=float, default=27.0, help="peak lateral force [N]")
     parser.add_argument("--vx", type=float, default=1.0, help="bounding speed [m/s]")
     parser.add_argument("--seconds", type=float, default=3.0, help="simulated time [s]")

@@ -8,7 +8,6 @@ and ``pose_demo.png`` to ``--out``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from experiments import report
 from rfmpc import so3
 from rfmpc.config import SIM_POSE
 from rfmpc.mpc import RFMPC
@@ -116,10 +116,7 @@ def summarize(series: dict[str, np.ndarray], hold_s: float) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> None:
     """``python -m experiments pose-demo --out DIR [--hold S]``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments pose-demo", description=__doc__.splitlines()[0]
-    )
-    parser.add_argument("--out", type=Path, default=Path("runs/pose-demo"), help="output folder")
+    parser = report.study_parser("pose-demo", __doc__)
     parser.add_argument("--hold", type=float, default=1.0, help="seconds per commanded pose (> 0)")
     args = parser.parse_args(argv)
     if not args.hold > 0.0:

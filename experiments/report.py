@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -12,6 +13,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 LEG_NAMES = ("FL", "FR", "HL", "HR")
+
+
+def study_parser(study: str, doc: str) -> argparse.ArgumentParser:
+    """The argument parser of ``python -m experiments <study>``, with ``--out`` (default runs/<study>)."""
+    parser = argparse.ArgumentParser(prog=f"python -m experiments {study}", description=doc.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("runs") / study, help="output folder")
+    return parser
 
 
 def _plain(value):

@@ -16,7 +16,6 @@ Z-Y-X angles flip to roll = yaw = pi, so the controllers must rotate through the
 
 from __future__ import annotations
 
-import argparse
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -122,10 +121,7 @@ def plot(rows: dict[str, list[dict]], out: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments singularity-sweep --out DIR [--poses K --seconds S]``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments singularity-sweep", description=__doc__.splitlines()[0]
-    )
-    parser.add_argument("--out", type=Path, default=Path("runs/singularity-sweep"))
+    parser = report.study_parser("singularity-sweep", __doc__)
     parser.add_argument("--poses", type=int, default=21, help="poses from alpha = 0 to pi/2 - 1 (>= 2)")
     parser.add_argument("--seconds", type=float, default=0.5, help="simulated time per pose [s]")
     parser.add_argument("--start-tilt-rad", type=float, default=0.0, help="initial roll and yaw [rad]")

@@ -10,7 +10,6 @@ the velocity stays within +-0.1 m/s of the reference and the orientation within 
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
@@ -90,8 +89,7 @@ def plot(rollout: Rollout, out: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments trot --out DIR [--vx --vy --yaw-rate --seconds]``."""
-    parser = argparse.ArgumentParser(prog="python -m experiments trot", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("runs/trot"))
+    parser = report.study_parser("trot", __doc__)
     parser.add_argument("--vx", type=float, default=0.5, help="forward velocity command [m/s]")
     parser.add_argument("--vy", type=float, default=0.0, help="lateral velocity command [m/s]")
     parser.add_argument("--yaw-rate", type=float, default=0.0, help="yaw-rate command [rad/s]")

@@ -17,7 +17,6 @@ is within 0.1 m and 0.3 rad of the reference landing state and never touched the
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import time
@@ -131,10 +130,7 @@ def run_controller(name: str, spec: TwistJumpSpec, reference: ReferenceTrajector
 
 def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments twist-jump --out DIR [--slope-deg D --reoptimize]``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments twist-jump", description=__doc__.splitlines()[0]
-    )
-    parser.add_argument("--out", type=Path, default=Path("runs/twist-jump"))
+    parser = report.study_parser("twist-jump", __doc__)
     parser.add_argument("--slope-deg", type=float, default=45.0, help="slope of the initial configuration")
     parser.add_argument("--reoptimize", action="store_true", help="solve the TO again instead of the cache")
     args = parser.parse_args(argv)
