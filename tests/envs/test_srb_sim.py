@@ -1,0 +1,64 @@
+import numpy as np
+import pytest
+
+from envs.srb_sim import GroundPlane, SRBSimulator
+from rfmpc import so3
+from rfmpc.robot import PANTHER
+from rfmpc.srb import BodyState, ExternalWrench
+
+NO_STANCE = np.zeros(4, dtype=bool)
+ZERO = np.zeros((4, 3))
+
+
+def test_free_flight_conserves_momentum_and_energy_and_falls_at_g():
+    rotation = so3.exp(np.array([0.2, 0.4, -0.3]))
+    state = BodyState(
+        np.array([0.0, 0.0, 1.0]), np.array([0.5, 0.0, 1.0]), rotation, np.array([3.0, -6.0, 2.0])
+    )
+    sim = SRBSimulator(PANTHER, state, PANTHER.nominal_feet_world())
+    inertia = PANTHER.inertia_matrix
+
+    def energy_and_momentum(s):
+        kinetic = (
+            0.5 * PANTHER.mass_kg * s.v_com_world @ s.v_com_world
+            + 0.5 * s.omega_body @ inertia @ s.omega_body
+        )
+        potential = PANTHER.mass_kg * 9.81 * s.p_com_world[2]
+        return kinetic + potential, s.R_world_from_body @ inertia @ s.omega_body
+
+    energy0, momentum0 = energy_and_momentum(sim.state)
+    for _ in range(400):
+        sim.step(ZERO, NO_STANCE, sim.feet)
+    energy1, momentum1 = energy_and_momentum(sim.state)
+    assert energy1 == pytest.approx(energy0, rel=1e-9)
+    np.testing.assert_allclose(momentum1, momentum0, rtol=1e-8, atol=1e-10)
+    assert sim.t == pytest.approx(0.4)
+    assert sim.state.p_com_world[2] == pytest.approx(1.0 + 1.0 * 0.4 - 0.5 * 9.81 * 0.4**2, abs=1e-10)
+    assert sim.state.v_com_world[0] == pytest.approx(0.5, abs=1e-12)
+
+
+def test_forces_act_only_on_stance_legs_and_stance_feet_stay_put():
+    sim = SRBSimulator(PANTHER, BodyState.standing(PANTHER), PANTHER.nominal_feet_world())
+    weight = np.zeros((4, 3))
+    weight[:, 2] = PANTHER.mass_kg * 9.81 / 2
+    stance = np.array([True, False, False, True])
+    moved = sim.feet + np.array([0.05, 0.0, 0.03])
+    sim.step(weight, stance, moved)
+    np.testing.assert_allclose(sim.feet[stance], PANTHER.nominal_feet_world()[stance])
+    np.testing.assert_allclose(sim.feet[~stance], moved[~stance])
+    np.testing.assert_allclose(sim.state.v_com_world, 0.0, atol=1e-12)  # two diagonal legs hold the weight
+
+
+def test_touchdown_puts_the_foot_on_the_ground_plane_and_external_force_pushes():
+    slope = GroundPlane.slope(np.deg2rad(30.0))
+    sim = SRBSimulator(PANTHER, BodyState.standing(PANTHER), PANTHER.nominal_feet_world(), ground=slope)
+    np.testing.assert_allclose(slope.height(sim.feet), 0.0, atol=1e-12)
+    swing = np.array([False, True, True, True])
+    target = sim.feet + np.array([0.0, 0.0, 0.05])
+    sim.step(ZERO, ~swing, target)
+    sim.step(ZERO, np.ones(4, dtype=bool), target)  # touchdown of legs 1..3
+    np.testing.assert_allclose(slope.height(sim.feet), 0.0, atol=1e-12)
+    push = ExternalWrench(np.array([0.0, 11.0, 0.0]), np.zeros(3))
+    before = sim.state.v_com_world[1]
+    sim.step(ZERO, NO_STANCE, sim.feet, push)
+    assert sim.state.v_com_world[1] - before == pytest.approx(11.0 / PANTHER.mass_kg * 1e-3)
