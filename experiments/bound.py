@@ -59,9 +59,7 @@ def simulate(
     robot = PANTHER
     plan = BoundingPlan.from_timing(setup.stance_s, setup.swing_s, robot)
     gait = GaitSchedule(GaitParams("bound", setup.stance_s, setup.swing_s, (0.0, 0.0, 0.5, 0.5)))
-    config = (
-        setup.config if linearization is setup.config.linearization else _with(setup.config, linearization)
-    )
+    config = replace(setup.config, linearization=linearization)
     reference = BoundingReference(plan, robot, PlanarCommand(vx=vx), accel_mps2=ACCEL_MPS2)
     mpc = RFMPC(config, robot)
     controller = LocomotionController(mpc, gait, reference, robot, FOOTHOLD_GAIN, SWING_HEIGHT_M)
@@ -73,12 +71,6 @@ def simulate(
     )
     sim = SRBSimulator(robot, start, robot.nominal_feet_world())
     return run(controller, sim, seconds, 1.0 / config.rate_hz, disturbance), plan
-
-
-def _with(config: MPCConfig, linearization: Linearization) -> MPCConfig:
-    from dataclasses import replace
-
-    return replace(config, linearization=linearization)
 
 
 def pitch_of(rollout: Rollout) -> tuple[np.ndarray, np.ndarray]:

@@ -174,13 +174,13 @@ class ConvexMPC:
     def _fallback(
         self, reference: HorizonReference, status: QPStatus, solve_time: float, iterations: int, start: float
     ) -> MPCResult:
+        """The documented fallback: hold u_op on stance legs, u_d where nothing is held, zero in swing."""
         n = self.config.horizon
         contact_now = reference.contact[0]
-        held = np.where(np.abs(self._u_op).sum(axis=1, keepdims=True) > 0.0, self._u_op, 0.0)
         desired = np.nan_to_num(reference.forces_world[0], nan=0.0, posinf=0.0, neginf=0.0)
-        has_force = np.abs(held).sum(axis=1) > 0.0
-        forces = np.where((contact_now & has_force)[:, None], held, 0.0)
-        forces = np.where((contact_now & ~has_force)[:, None], desired, forces)
+        holds_force = np.abs(self._u_op).sum(axis=1) > 0.0
+        forces = np.where(holds_force[:, None], self._u_op, desired)
+        forces = np.where(contact_now[:, None], forces, 0.0)
         return MPCResult(
             status=status,
             forces_world=forces,

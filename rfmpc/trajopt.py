@@ -14,11 +14,13 @@ x = 0); the robot stands on the slope facing uphill (+x) and jumps backward onto
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from rfmpc.gait import TIME_EPS_S
+from rfmpc.reference import HorizonReference
 from rfmpc.robot import PANTHER, RobotParams
 from rfmpc.so3 import rot_y, rot_z
 from rfmpc.srb import BodyState, rk4_step
@@ -137,9 +139,7 @@ class TwistJumpSolution:
 
 def solve_twist_jump(spec: TwistJumpSpec, robot: RobotParams = PANTHER) -> TwistJumpSolution:
     """Solve the twist-jump TO with IPOPT (single shooting, Lie-Euler steps of ``spec.dt_s``)."""
-    import time
-
-    import casadi as ca
+    import casadi as ca  # only the offline optimisation needs CasADi
 
     start_state, feet = initial_configuration(spec, robot)
     plane_offset = float(slope_point(spec, robot) @ spec.slope_normal)
@@ -339,8 +339,6 @@ class TwistJumpReference:
         self, t_s: float, contact: np.ndarray, dt_pred_s: float, state: BodyState, p_feet_world: np.ndarray
     ):
         """Samples of X_d at t + k T_pred (k = 0..N) and U_d at k = 0..N-1 (zero where not in contact)."""
-        from rfmpc.reference import HorizonReference
-
         n = contact.shape[0]
         times = t_s + dt_pred_s * np.arange(n + 1)
         p, v, rotations, omega = self.trajectory.sample(times)
