@@ -11,7 +11,7 @@ The paper's claim: the motion converges to a periodic orbit and tracks 2.5 m/s.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import matplotlib.pyplot as plt
