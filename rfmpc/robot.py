@@ -102,5 +102,31 @@ class RobotParams:
         return feet
 
 
+@dataclass(frozen=True)
+class ActuatorParams:
+    """Joint actuator limits of Panther's legs: **assumptions**, configurable.
+
+    No public rating of Panther's BLDC modules exists. Known: a 23.36:1 planetary gearbox [T1 text]
+    and a measured peak knee torque of 6.3 N m in the running trot (paper Sec. V-B). Assumed here:
+    a joint torque limit of about twice that peak, and a joint speed limit from a ~450 rad/s
+    (4300 rpm) motor through the gearbox.
+
+    Attributes:
+        gear_ratio: motor turns per joint turn [T1].
+        max_torque_Nm: symmetric joint torque limit, all joints [N m] (assumption).
+        max_velocity_radps: symmetric joint speed limit [rad/s] (assumption).
+    """
+
+    gear_ratio: float = 23.36
+    max_torque_Nm: float = 12.0
+    max_velocity_radps: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name in ("gear_ratio", "max_torque_Nm", "max_velocity_radps"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0.0:
+                raise ConfigError(f"ActuatorParams.{name} must be positive and finite, got {value!r}")
+
+
 PANTHER = RobotParams()
 """Panther as published: Table I of the paper and ``get_params.m`` of the authors' code."""

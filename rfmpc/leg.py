@@ -1,0 +1,88 @@
+"""Kinematics of Panther's 3-DoF legs (ABAD, HIP, KNEE): forward kinematics, Jacobian, inverse.
+
+Leg frame: the body frame {B} translated to the leg's ABAD axis (``RobotParams.hip_positions_body``).
+ABAD rotates about +x, HIP and KNEE about the (abducted) +y; the leg plane sits ``abad_offset_m``
+outboard (+y for left legs, -y for right legs). At zero angles thigh and shank point straight down.
+The knee bends backward (knee angle < 0), the branch the inverse kinematics returns.
+
+    p = Rx(q_abad) [ -l1 sin(q_hip) - l2 sin(q_hip + q_knee),  s d,  -l1 cos(q_hip) - l2 cos(q_hip + q_knee) ]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rfmpc.errors import ShapeError
+from rfmpc.robot import RobotParams
+
+SIDE = np.array([1.0, -1.0, 1.0, -1.0])
+"""+1 for left legs (FL, HL), -1 for right legs (FR, HR)."""
+
+
+def _planar(q_hip: float, q_knee: float, l1: float, l2: float) -> tuple[float, float]:
+    """Foot (x, z) in the leg plane before abduction."""
+    return (
+        -l1 * np.sin(q_hip) - l2 * np.sin(q_hip + q_knee),
+        -l1 * np.cos(q_hip) - l2 * np.cos(q_hip + q_knee),
+    )
+
+
+def foot_position_leg(leg: int, q: np.ndarray, robot: RobotParams) -> np.ndarray:
+    """(3,) foot position relative to the leg's ABAD axis point, in {B} [m], for joint angles q (3,)."""
+    q_abad, q_hip, q_knee = q
+    x, z = _planar(q_hip, q_knee, robot.thigh_length_m, robot.shank_length_m)
+    y = SIDE[leg] * robot.abad_offset_m
+    c, s = np.cos(q_abad), np.sin(q_abad)
+    return np.array([x, c * y - s * z, s * y + c * z])
+
+
+def foot_position_body(leg: int, q: np.ndarray, robot: RobotParams) -> np.ndarray:
+    """(3,) foot position in {B} relative to the CoM [m]."""
+    return robot.hip_positions_body[leg] + foot_position_leg(leg, q, robot)
+
+
+def foot_jacobian(leg: int, q: np.ndarray, robot: RobotParams) -> np.ndarray:
+    """(3, 3) d p_foot / d q in {B} (columns ABAD, HIP, KNEE)."""
+    q_abad, q_hip, q_knee = q
+    l1, l2 = robot.thigh_length_m, robot.shank_length_m
+    _, z = _planar(q_hip, q_knee, l1, l2)
+    y = SIDE[leg] * robot.abad_offset_m
+    dx_dhip = -l1 * np.cos(q_hip) - l2 * np.cos(q_hip + q_knee)
+    dx_dknee = -l2 * np.cos(q_hip + q_knee)
+    dz_dhip = l1 * np.sin(q_hip) + l2 * np.sin(q_hip + q_knee)
+    dz_dknee = l2 * np.sin(q_hip + q_knee)
+    c, s = np.cos(q_abad), np.sin(q_abad)
+    return np.array(
+        [
+            [0.0, dx_dhip, dx_dknee],
+            [-s * y - c * z, -s * dz_dhip, -s * dz_dknee],
+            [c * y - s * z, c * dz_dhip, c * dz_dknee],
+        ]
+    )
+
+
+def inverse_kinematics(leg: int, p_leg: np.ndarray, robot: RobotParams) -> np.ndarray:
+    """(3,) joint angles placing the foot at ``p_leg`` (relative to the ABAD axis point, {B}).
+
+    Knee-backward branch. Targets out of reach are moved onto the workspace boundary (fully
+    stretched, or folded to the shortest reach) so the result is always finite.
+    """
+    p = np.asarray(p_leg, dtype=float)
+    if p.shape != (3,) or not np.isfinite(p).all():
+        raise ShapeError(f"p_leg must be a finite (3,) array, got {p!r}")
+    l1, l2 = robot.thigh_length_m, robot.shank_length_m
+    d = SIDE[leg] * robot.abad_offset_m
+    # ABAD: rotate (y, z) so the leg plane is at lateral offset d; the in-plane height is -h.
+    yz = float(np.hypot(p[1], p[2]))
+    h = float(np.sqrt(max(yz * yz - d * d, 1e-12)))
+    q_abad = float(np.arctan2(p[2], p[1]) - np.arctan2(-h, d))
+    q_abad = (q_abad + np.pi) % (2.0 * np.pi) - np.pi
+    # HIP/KNEE: planar 2-link reaching (x, -h).
+    reach = float(np.clip(np.hypot(p[0], h), abs(l1 - l2) + 1e-9, l1 + l2 - 1e-9))
+    cos_knee = (reach * reach - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    q_knee = -float(np.arccos(np.clip(cos_knee, -1.0, 1.0)))
+    # angle of the foot direction from straight down, toward -x for positive hip angles
+    direction = float(np.arctan2(-p[0], h))
+    offset = float(np.arctan2(l2 * np.sin(-q_knee), l1 + l2 * np.cos(q_knee)))
+    q_hip = direction + offset
+    return np.array([q_abad, q_hip, q_knee])
