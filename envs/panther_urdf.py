@@ -26,7 +26,6 @@ class LegMassModel:
     thigh_kg: float = 0.05
     shank_kg: float = 0.035
     foot_kg: float = 0.001
-    foot_radius_m: float = 0.01
 
     @property
     def leg_kg(self) -> float:
@@ -135,7 +134,7 @@ def panther_urdf(
             f'  <link name="{leg}_foot">\n'
             + _inertial(legs.foot_kg, 1e-8, 1e-8, 1e-8)
             + "    <collision>\n"
-            + f'      <geometry><sphere radius="{legs.foot_radius_m:.6g}"/></geometry>\n    </collision>\n'
+            + f'      <geometry><sphere radius="{robot.foot_radius_m:.6g}"/></geometry>\n    </collision>\n'
             f'    <contact>\n      <lateral_friction value="{robot.friction_coefficient:.6g}"/>\n'
             '      <restitution value="0"/>\n    </contact>\n'
             "  </link>\n"

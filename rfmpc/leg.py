@@ -86,3 +86,14 @@ def inverse_kinematics(leg: int, p_leg: np.ndarray, robot: RobotParams) -> np.nd
     offset = float(np.arctan2(l2 * np.sin(-q_knee), l1 + l2 * np.cos(q_knee)))
     q_hip = direction + offset
     return np.array([q_abad, q_hip, q_knee])
+
+
+def feet_world(
+    p_com_world: np.ndarray, R_world_from_body: np.ndarray, q: np.ndarray, robot: RobotParams
+) -> np.ndarray:
+    """(4, 3) ground-contact points of the feet in {S}: kinematics to the foot sphere centre, then
+    ``foot_radius_m`` straight down (the contact point on level ground)."""
+    feet = np.stack([foot_position_body(leg, q[3 * leg : 3 * leg + 3], robot) for leg in range(4)])
+    feet = p_com_world + feet @ R_world_from_body.T
+    feet[:, 2] -= robot.foot_radius_m
+    return feet

@@ -15,9 +15,11 @@ import numpy as np
 
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.foothold import capture_point_footholds
+from rfmpc.leg import feet_world
+from rfmpc.leg_control import SwingGains, leg_torques
 from rfmpc.mpc import ConvexMPC, MPCResult
 from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference, pose_reference
-from rfmpc.robot import RobotParams
+from rfmpc.robot import ActuatorParams, RobotParams
 from rfmpc.so3 import rot_y, rot_z
 from rfmpc.srb import BodyState
 
@@ -160,6 +162,8 @@ class LocomotionController:
         robot: geometry for the footholds.
         foothold_gain: k of eq. 50 (paper 0.5).
         swing_height_m: apex of the swing-foot arc [m].
+        actuators: joint torque limits for :meth:`joint_torques`.
+        swing_gains: workspace PD of the swing feet for :meth:`joint_torques`.
     """
 
     def __init__(
@@ -170,6 +174,8 @@ class LocomotionController:
         robot: RobotParams,
         foothold_gain: float = 0.5,
         swing_height_m: float = 0.06,
+        actuators: ActuatorParams | None = None,
+        swing_gains: SwingGains | None = None,
     ) -> None:
         self.mpc = mpc
         self.gait = gait
@@ -177,8 +183,12 @@ class LocomotionController:
         self.robot = robot
         self.foothold_gain = foothold_gain
         self.swing_height_m = swing_height_m
+        self.actuators = ActuatorParams() if actuators is None else actuators
+        self.swing_gains = SwingGains() if swing_gains is None else swing_gains
         self._liftoff = robot.nominal_feet_world()
         self._was_stance = np.ones(4, dtype=bool)
+        self._next_mpc_s = -np.inf
+        self._command: LocomotionCommand | None = None
 
     def in_stance(self, t_s: float) -> np.ndarray:
         """(4,) bool: which legs the schedule has in stance at ``t_s``."""
@@ -205,3 +215,29 @@ class LocomotionController:
                 self._liftoff[swing], targets[swing], progress, self.swing_height_m
             )
         return LocomotionCommand(result, feet, reference)
+
+    @property
+    def last_command(self) -> LocomotionCommand | None:
+        """The command of the latest MPC tick (None before the first)."""
+        return self._command
+
+    def joint_torques(self, t_s: float, body: BodyState, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """(12,) joint torques for a robot measuring ``body``, joint angles and rates (12,) at ``t_s``.
+
+        Runs the MPC at ``config.rate_hz`` (the first call runs it), and every call maps the latest
+        forces to stance-leg torques and servoes the swing feet (:func:`rfmpc.leg_control.leg_torques`).
+        Feet come from the leg kinematics, as on the real robot.
+        """
+        if t_s >= self._next_mpc_s - 1e-9:
+            self._command = self.update(
+                t_s, body, feet_world(body.p_com_world, body.R_world_from_body, q, self.robot)
+            )
+            period = 1.0 / self.mpc.config.rate_hz
+            self._next_mpc_s = t_s + period if np.isinf(self._next_mpc_s) else self._next_mpc_s + period
+        command = self._command
+        targets = command.swing_feet_world.copy()
+        targets[:, 2] += self.robot.foot_radius_m  # the servo tracks the foot sphere centre
+        return leg_torques(
+            q, dq, body.R_world_from_body, body.omega_body, body.v_com_world, self.gait.in_stance(t_s),
+            command.mpc.forces_world, targets, body.p_com_world, self.robot, self.actuators, self.swing_gains,
+        )  # fmt: skip

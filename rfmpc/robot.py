@@ -36,6 +36,8 @@ class RobotParams:
         thigh_length_m, shank_length_m: link lengths l1, l2 [m] [T1].
         nominal_height_m: nominal CoM height z0 [m] [C].
         friction_coefficient: mu used by the friction pyramid [C] (the paper gives no value).
+        foot_radius_m: radius of the point foot's contact sphere [m] (assumption; sorbothane
+            feet). Kinematics end at the sphere centre; the ground contact is this far below it.
     """
 
     mass_kg: float = 5.5
@@ -47,6 +49,7 @@ class RobotParams:
     shank_length_m: float = 0.14
     nominal_height_m: float = 0.2
     friction_coefficient: float = 1.0
+    foot_radius_m: float = 0.01
     _inertia: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -65,8 +68,8 @@ class RobotParams:
             raise ConfigError(
                 f"RobotParams.inertia_body must be 3 positive moments, got {self.inertia_body!r}"
             )
-        if self.abad_offset_m < 0.0 or self.friction_coefficient < 0.0:
-            raise ConfigError("RobotParams.abad_offset_m and friction_coefficient must be non-negative")
+        if self.abad_offset_m < 0.0 or self.friction_coefficient < 0.0 or self.foot_radius_m < 0.0:
+            raise ConfigError("RobotParams.abad_offset_m, friction_coefficient, foot_radius_m must be >= 0")
         object.__setattr__(self, "_inertia", np.diag(np.asarray(self.inertia_body, dtype=float)))
 
     @property

@@ -1,0 +1,143 @@
+"""Panther in PyBullet: one physics client per instance, torque-controlled joints at 1 kHz or finer.
+
+The backend behind the robot interface of the locomotion stack: it reports what a robot measures
+(base pose and twist as ground truth, joint angles and rates) and takes joint torques. Quaternions
+exist only here, in :func:`rotation_from_quaternion` (PyBullet's x, y, z, w order).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+from pybullet_utils import bullet_client
+
+from envs.panther_urdf import JOINT_NAMES, URDF_PATH
+from rfmpc.leg import SIDE, inverse_kinematics
+from rfmpc.robot import LEG_NAMES, PANTHER, RobotParams
+from rfmpc.srb import BodyState
+
+
+def rotation_from_quaternion(quaternion_xyzw) -> np.ndarray:
+    """(3, 3) rotation matrix from a PyBullet quaternion (x, y, z, w)."""
+    return np.asarray(pybullet.getMatrixFromQuaternion(quaternion_xyzw)).reshape(3, 3)
+
+
+def quaternion_from_rotation(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """PyBullet quaternion (x, y, z, w) of a (3, 3) rotation matrix."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(rotation).as_quat()
+    return float(x), float(y), float(z), float(w)
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the robot reports each physics step.
+
+    Attributes:
+        body: base state in {S} (ground truth in simulation).
+        q: (12,) joint angles [rad], legs FL, FR, HL, HR x (ABAD, HIP, KNEE).
+        dq: (12,) joint rates [rad/s].
+        foot_contact: (4,) bool, a foot touches the ground (simulation only; the controller does
+            not use it, it is for evaluation and for tests of contact detection).
+    """
+
+    body: BodyState
+    q: np.ndarray
+    dq: np.ndarray
+    foot_contact: np.ndarray
+
+
+class PyBulletPanther:
+    """Panther on a plane in its own PyBullet client.
+
+    Args:
+        robot: the constants the URDF was generated from.
+        physics_dt_s: PyBullet time step [s].
+        friction: ground lateral friction coefficient.
+        render: open the GUI client instead of DIRECT.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams = PANTHER,
+        physics_dt_s: float = 1e-3,
+        friction: float = 1.0,
+        render: bool = False,
+    ) -> None:
+        self.robot = robot
+        self.physics_dt_s = float(physics_dt_s)
+        self.foot_radius_m = robot.foot_radius_m
+        self.client = bullet_client.BulletClient(connection_mode=pybullet.GUI if render else pybullet.DIRECT)
+        client = self.client
+        client.setGravity(0.0, 0.0, -9.81)
+        client.setTimeStep(self.physics_dt_s)
+        self.ground = client.createMultiBody(0, client.createCollisionShape(pybullet.GEOM_PLANE))
+        client.changeDynamics(self.ground, -1, lateralFriction=friction)
+        self.body_id = client.loadURDF(
+            str(URDF_PATH), [0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.0], flags=pybullet.URDF_USE_INERTIA_FROM_FILE
+        )
+        names = {
+            client.getJointInfo(self.body_id, j)[1].decode(): j
+            for j in range(client.getNumJoints(self.body_id))
+        }
+        self.joint_ids = [names[name] for name in JOINT_NAMES]
+        self.foot_ids = [names[f"{leg}_foot_fixed"] for leg in LEG_NAMES]
+        self.t = 0.0
+
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        self.client.disconnect()
+
+    def nominal_joint_angles(self, height_m: float | None = None) -> np.ndarray:
+        """(12,) angles placing each foot under its shoulder, ``height_m`` below the hips."""
+        height = self.robot.nominal_height_m if height_m is None else height_m
+        return np.concatenate(
+            [
+                inverse_kinematics(
+                    leg, np.array([0.0, SIDE[leg] * self.robot.abad_offset_m, -height]), self.robot
+                )
+                for leg in range(4)
+            ]
+        )
+
+    def reset(self, height_m: float | None = None, p_xy: tuple[float, float] = (0.0, 0.0)) -> Measurement:
+        """Stand at rest with feet on the ground (base ``height_m`` above the foot contact points)."""
+        height = self.robot.nominal_height_m if height_m is None else height_m
+        client = self.client
+        client.resetBasePositionAndOrientation(
+            self.body_id, [p_xy[0], p_xy[1], height + self.foot_radius_m], [0.0, 0.0, 0.0, 1.0]
+        )
+        client.resetBaseVelocity(self.body_id, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+        for joint, angle in zip(self.joint_ids, self.nominal_joint_angles(height)):
+            client.resetJointState(self.body_id, joint, angle, 0.0)
+        # Joints are torque controlled: switch PyBullet's default velocity motors off.
+        client.setJointMotorControlArray(
+            self.body_id, self.joint_ids, pybullet.VELOCITY_CONTROL, forces=[0.0] * 12
+        )
+        self.t = 0.0
+        return self.measure()
+
+    def measure(self) -> Measurement:
+        """The current measurement."""
+        client = self.client
+        position, orientation = client.getBasePositionAndOrientation(self.body_id)
+        velocity, omega_world = client.getBaseVelocity(self.body_id)
+        rotation = rotation_from_quaternion(orientation)
+        states = client.getJointStates(self.body_id, self.joint_ids)
+        q = np.array([s[0] for s in states])
+        dq = np.array([s[1] for s in states])
+        contacts = client.getContactPoints(self.body_id, self.ground)
+        touching = {c[3] for c in contacts}
+        body = BodyState(np.array(position), np.array(velocity), rotation, rotation.T @ np.array(omega_world))
+        return Measurement(body, q, dq, np.array([foot in touching for foot in self.foot_ids]))
+
+    def step(self, torques: np.ndarray) -> None:
+        """Apply (12,) joint torques [N m] for one physics step."""
+        self.client.setJointMotorControlArray(
+            self.body_id, self.joint_ids, pybullet.TORQUE_CONTROL, forces=torques
+        )
+        self.client.stepSimulation()
+        self.t += self.physics_dt_s
