@@ -58,6 +58,7 @@ class PyBulletPanther:
         physics_dt_s: PyBullet time step [s].
         friction: ground lateral friction coefficient.
         render: open the GUI client instead of DIRECT.
+        fixed_base: bolt the base to the world (for tests of the legs alone).
     """
 
     def __init__(
@@ -66,6 +67,7 @@ class PyBulletPanther:
         physics_dt_s: float = 1e-3,
         friction: float = 1.0,
         render: bool = False,
+        fixed_base: bool = False,
     ) -> None:
         self.robot = robot
         self.physics_dt_s = float(physics_dt_s)
@@ -77,7 +79,11 @@ class PyBulletPanther:
         self.ground = client.createMultiBody(0, client.createCollisionShape(pybullet.GEOM_PLANE))
         client.changeDynamics(self.ground, -1, lateralFriction=friction)
         self.body_id = client.loadURDF(
-            str(URDF_PATH), [0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.0], flags=pybullet.URDF_USE_INERTIA_FROM_FILE
+            str(URDF_PATH),
+            [0.0, 0.0, 1.0],
+            [0.0, 0.0, 0.0, 1.0],
+            useFixedBase=fixed_base,
+            flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
         )
         names = {
             client.getJointInfo(self.body_id, j)[1].decode(): j

@@ -72,3 +72,46 @@ def test_walking_trot_at_half_a_metre_per_second(sim):
     assert max(orientation_errors) < 0.06
     assert np.mean(velocity_errors) < 0.1
     assert final.body.p_com_world[0] > 1.2
+
+
+def test_knee_momentum_observer_detects_touchdown_of_lowered_feet():
+    """Base bolted 3 cm too high, all feet servoed down: r stays quiet until the ground is hit."""
+    from rfmpc.contact import KNEE_JOINTS, KneeMomentumObserver
+    from rfmpc.leg import feet_world
+    from rfmpc.leg_control import SwingGains, leg_torques
+    from rfmpc.robot import ActuatorParams
+
+    sim = PyBulletPanther(fixed_base=True)
+    try:
+        sim.reset(height_m=0.17)
+        sim.client.resetBasePositionAndOrientation(sim.body_id, [0.0, 0.0, 0.21], [0.0, 0.0, 0.0, 1.0])
+        start = sim.measure()
+        feet = feet_world(start.body.p_com_world, start.body.R_world_from_body, start.q, PANTHER)
+        shank = 0.035 * PANTHER.shank_length_m**2 / 3 + 0.001 * PANTHER.shank_length_m**2
+        observer = KneeMomentumObserver(shank, gain=100.0, dt_s=sim.physics_dt_s)
+        observer.reset(start.dq[KNEE_JOINTS])
+        contact_at, detected_at, quiet = [None] * 4, [None] * 4, 0.0
+        for _ in range(400):
+            m = sim.measure()
+            target = feet.copy()
+            target[:, 2] += PANTHER.foot_radius_m - 0.06 * min(sim.t / 0.4, 1.0)
+            body = m.body
+            tau = leg_torques(
+                m.q, m.dq, body.R_world_from_body, body.omega_body, body.v_com_world, np.zeros(4, bool),
+                np.zeros((4, 3)), target, body.p_com_world, PANTHER, ActuatorParams(), SwingGains(),
+            )  # fmt: skip
+            residual = observer.update(m.dq[KNEE_JOINTS], tau[KNEE_JOINTS])
+            for leg in range(4):
+                if contact_at[leg] is None and m.foot_contact[leg]:
+                    contact_at[leg] = sim.t
+                if contact_at[leg] is None:
+                    quiet = max(quiet, abs(residual[leg]))
+                if detected_at[leg] is None and abs(residual[leg]) > 0.1:
+                    detected_at[leg] = sim.t
+            sim.step(tau)
+        assert all(t is not None for t in contact_at)
+        assert quiet < 0.05  # no false alarm while airborne (measured 0.02 N m)
+        delays = np.array(detected_at) - np.array(contact_at)
+        assert np.all(delays >= 0.0) and np.all(delays < 0.03)
+    finally:
+        sim.close()
