@@ -115,3 +115,33 @@ def test_knee_momentum_observer_detects_touchdown_of_lowered_feet():
         assert np.all(delays >= 0.0) and np.all(delays < 0.03)
     finally:
         sim.close()
+
+
+@pytest.mark.slow
+def test_complementary_filter_tracks_the_trotting_body_with_true_contacts(sim):
+    from envs.imu import SimulatedImu
+    from rfmpc.estimation import ComplementaryFilter
+
+    start = sim.reset()
+    ramp = VelocityRampReference(PANTHER, PlanarCommand(vx=0.5), accel_mps2=0.5)
+    gait = GaitSchedule(WALKING_TROT)
+    controller = LocomotionController(
+        RFMPC(EXP_TROT_WALK), gait, RampReference(ramp), PANTHER, foothold_gain=0.8
+    )
+    imu = SimulatedImu(np.random.default_rng(0))
+    estimator = ComplementaryFilter(PANTHER, sim.physics_dt_s, velocity_gain=10.0, position_gain=5.0)
+    estimator.reset(start.body.p_com_world, start.body.v_com_world, start.body.R_world_from_body, start.q)
+    previous_velocity, height_errors, velocity_errors = start.body.v_com_world, [], []
+    for step in range(3000):
+        m = sim.measure()
+        acceleration = (m.body.v_com_world - previous_velocity) / sim.physics_dt_s if step else np.zeros(3)
+        previous_velocity = m.body.v_com_world
+        estimate = estimator.update(imu.read(m.body, acceleration), m.q, m.dq, m.foot_contact)
+        if step > 500:
+            height_errors.append(estimate.p_com_world[2] - m.body.p_com_world[2])
+            velocity_errors.append(estimate.v_com_world - m.body.v_com_world)
+        sim.step(controller.joint_torques(sim.t, m.body, m.q, m.dq))
+    velocity_rms = np.sqrt(np.mean(np.square(velocity_errors), axis=0))
+    assert np.abs(height_errors).max() < 0.01  # measured 2.4 mm
+    assert velocity_rms[2] < 0.03 and velocity_rms[1] < 0.03  # measured 0.011, 0.011
+    assert velocity_rms[0] < 0.08  # measured 0.044 (x absorbs accelerometer bias and foot slip)
