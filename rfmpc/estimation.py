@@ -42,13 +42,17 @@ class ComplementaryFilter:
         dt_s: update period (the IMU rate, 1 kHz on Panther).
         velocity_gain: K_v (3,) or scalar [1/s], the crossover of the velocity filter.
         position_gain: K_p (3,) or scalar [1/s], the crossover of the position filter.
+        ground_height_m: height of flat ground [m]: touchdown points are put on it (their foot
+            sphere centre ``foot_radius_m`` above), which keeps the height observable; None
+            trusts the kinematics alone (uneven ground).
     """
 
     def __init__(
         self, robot: RobotParams, dt_s: float = 1e-3, velocity_gain: float | np.ndarray = 10.0,
-        position_gain: float | np.ndarray = 5.0,
+        position_gain: float | np.ndarray = 5.0, ground_height_m: float | None = 0.0,
     ) -> None:  # fmt: skip
         self.robot = robot
+        self.ground_height_m = ground_height_m
         self.dt_s = float(dt_s)
         self.velocity_gain = np.broadcast_to(np.asarray(velocity_gain, float), (3,)).copy()
         self.position_gain = np.broadcast_to(np.asarray(position_gain, float), (3,)).copy()
@@ -74,6 +78,8 @@ class ComplementaryFilter:
         feet_body = self._feet_body(q)
         touchdown = stance & ~self._stance
         self._anchors[touchdown] = self.p + feet_body[touchdown] @ rotation.T
+        if self.ground_height_m is not None:
+            self._anchors[touchdown, 2] = self.ground_height_m + self.robot.foot_radius_m
         self._stance = stance.copy()
         acceleration = rotation @ imu.specific_force_body + GRAVITY_WORLD
         if stance.any():

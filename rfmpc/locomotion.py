@@ -14,6 +14,7 @@ from typing import Protocol
 import numpy as np
 
 from rfmpc.bound_reference import BoundingPlan
+from rfmpc.contact import KNEE_JOINTS
 from rfmpc.foothold import capture_point_footholds
 from rfmpc.leg import feet_world
 from rfmpc.leg_control import SwingGains, leg_torques
@@ -189,6 +190,7 @@ class LocomotionController:
         self._was_stance = np.ones(4, dtype=bool)
         self._next_mpc_s = -np.inf
         self._command: LocomotionCommand | None = None
+        self._last_torques: np.ndarray | None = None
 
     def in_stance(self, t_s: float) -> np.ndarray:
         """(4,) bool: which legs the schedule has in stance at ``t_s``."""
@@ -214,6 +216,9 @@ class LocomotionController:
             feet[swing] = swing_foot_position(
                 self._liftoff[swing], targets[swing], progress, self.swing_height_m
             )
+            late_legs = getattr(self.gait, "late_legs", None)  # event-based gaits: reach for the ground
+            if late_legs is not None:
+                feet[late_legs(t_s), 2] -= self.gait.late_depth_m
         return LocomotionCommand(result, feet, reference)
 
     @property
@@ -228,6 +233,9 @@ class LocomotionController:
         forces to stance-leg torques and servoes the swing feet (:func:`rfmpc.leg_control.leg_torques`).
         Feet come from the leg kinematics, as on the real robot.
         """
+        observe = getattr(self.gait, "observe", None)
+        if observe is not None and self._last_torques is not None:
+            observe(t_s, dq[KNEE_JOINTS], self._last_torques[KNEE_JOINTS])
         if t_s >= self._next_mpc_s - 1e-9:
             self._command = self.update(
                 t_s, body, feet_world(body.p_com_world, body.R_world_from_body, q, self.robot)
@@ -237,7 +245,8 @@ class LocomotionController:
         command = self._command
         targets = command.swing_feet_world.copy()
         targets[:, 2] += self.robot.foot_radius_m  # the servo tracks the foot sphere centre
-        return leg_torques(
+        self._last_torques = leg_torques(
             q, dq, body.R_world_from_body, body.omega_body, body.v_com_world, self.gait.in_stance(t_s),
             command.mpc.forces_world, targets, body.p_com_world, self.robot, self.actuators, self.swing_gains,
         )  # fmt: skip
+        return self._last_torques

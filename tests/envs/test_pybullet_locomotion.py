@@ -145,3 +145,43 @@ def test_complementary_filter_tracks_the_trotting_body_with_true_contacts(sim):
     assert np.abs(height_errors).max() < 0.01  # measured 2.4 mm
     assert velocity_rms[2] < 0.03 and velocity_rms[1] < 0.03  # measured 0.011, 0.011
     assert velocity_rms[0] < 0.08  # measured 0.044 (x absorbs accelerometer bias and foot slip)
+
+
+@pytest.mark.slow
+def test_event_based_trot_detects_every_touchdown_and_feeds_the_estimator(sim):
+    from envs.imu import SimulatedImu
+    from rfmpc.contact import KneeMomentumObserver
+    from rfmpc.estimation import ComplementaryFilter
+    from rfmpc.event_gait import EventBasedGait
+
+    start = sim.reset()
+    shank = 0.035 * PANTHER.shank_length_m**2 / 3 + 0.001 * PANTHER.shank_length_m**2
+    gait = EventBasedGait(
+        GaitSchedule(WALKING_TROT), KneeMomentumObserver(shank, 100.0, sim.physics_dt_s), threshold_Nm=0.3,
+        late_depth_m=0.04, late_timeout_s=0.05,
+    )  # fmt: skip
+    ramp = VelocityRampReference(PANTHER, PlanarCommand(vx=0.5), accel_mps2=0.5)
+    controller = LocomotionController(
+        RFMPC(EXP_TROT_WALK), gait, RampReference(ramp), PANTHER, foothold_gain=0.8
+    )
+    imu = SimulatedImu(np.random.default_rng(1))
+    estimator = ComplementaryFilter(PANTHER, sim.physics_dt_s)
+    estimator.reset(start.body.p_com_world, start.body.v_com_world, start.body.R_world_from_body, start.q)
+    previous, height_errors, orientation_errors = start.body.v_com_world, [], []
+    for step in range(4000):
+        m = sim.measure()
+        acceleration = (m.body.v_com_world - previous) / sim.physics_dt_s if step else np.zeros(3)
+        previous = m.body.v_com_world
+        torques = controller.joint_torques(sim.t, m.body, m.q, m.dq)
+        estimate = estimator.update(imu.read(m.body, acceleration), m.q, m.dq, gait.in_stance(sim.t))
+        if step > 500:
+            height_errors.append(estimate.p_com_world[2] - m.body.p_com_world[2])
+            reference = controller.last_command.reference
+            orientation_errors.append(
+                np.linalg.norm(so3.log(reference.R_world_from_body[0].T @ m.body.R_world_from_body))
+            )
+        sim.step(torques)
+    kinds = [kind for _, _, kind in gait.touchdown_times]
+    assert len(kinds) >= 30 and "timeout" not in kinds  # measured: every touchdown seen by the observer
+    assert max(orientation_errors) < 0.06  # measured 0.027
+    assert np.abs(height_errors).max() < 0.01  # measured 3 mm
