@@ -32,6 +32,11 @@ class LegMassModel:
         """Mass of one whole leg [kg]."""
         return self.abad_kg + self.thigh_kg + self.shank_kg + self.foot_kg
 
+    def knee_inertia(self, robot: RobotParams = PANTHER) -> float:
+        """Inertia about the knee axis of what the knee moves, shank rod plus foot [kg m^2]."""
+        length = robot.shank_length_m
+        return self.shank_kg * length**2 / 3.0 + self.foot_kg * length**2
+
 
 JOINT_LIMITS_RAD = {"abad": (-0.7, 0.7), "hip": (-2.2, 2.2), "knee": (-2.7, -0.2)}
 """Joint ranges [rad] (assumptions: knees bend backward only)."""

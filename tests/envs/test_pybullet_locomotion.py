@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from envs.panther_urdf import LegMassModel
 from envs.pybullet_sim import PyBulletPanther, quaternion_from_rotation, rotation_from_quaternion
 from rfmpc import so3
 from rfmpc.config import EXP_POSE, EXP_TROT_WALK
@@ -87,8 +88,7 @@ def test_knee_momentum_observer_detects_touchdown_of_lowered_feet():
         sim.client.resetBasePositionAndOrientation(sim.body_id, [0.0, 0.0, 0.21], [0.0, 0.0, 0.0, 1.0])
         start = sim.measure()
         feet = feet_world(start.body.p_com_world, start.body.R_world_from_body, start.q, PANTHER)
-        shank = 0.035 * PANTHER.shank_length_m**2 / 3 + 0.001 * PANTHER.shank_length_m**2
-        observer = KneeMomentumObserver(shank, gain=100.0, dt_s=sim.physics_dt_s)
+        observer = KneeMomentumObserver(LegMassModel().knee_inertia(), gain=100.0, dt_s=sim.physics_dt_s)
         observer.reset(start.dq[KNEE_JOINTS])
         contact_at, detected_at, quiet = [None] * 4, [None] * 4, 0.0
         for _ in range(400):
@@ -117,71 +117,57 @@ def test_knee_momentum_observer_detects_touchdown_of_lowered_feet():
         sim.close()
 
 
-@pytest.mark.slow
-def test_complementary_filter_tracks_the_trotting_body_with_true_contacts(sim):
+def trot_with_estimator(sim, gait, steps, contacts):
+    """Trot at 0.5 m/s on ground truth while a complementary filter runs on a noisy IMU and
+    ``contacts(measurement, gait)``; returns the gait and the per-step errors after 0.5 s."""
     from envs.imu import SimulatedImu
     from rfmpc.estimation import ComplementaryFilter
 
     start = sim.reset()
     ramp = VelocityRampReference(PANTHER, PlanarCommand(vx=0.5), accel_mps2=0.5)
-    gait = GaitSchedule(WALKING_TROT)
     controller = LocomotionController(
         RFMPC(EXP_TROT_WALK), gait, RampReference(ramp), PANTHER, foothold_gain=0.8
     )
     imu = SimulatedImu(np.random.default_rng(0))
     estimator = ComplementaryFilter(PANTHER, sim.physics_dt_s, velocity_gain=10.0, position_gain=5.0)
     estimator.reset(start.body.p_com_world, start.body.v_com_world, start.body.R_world_from_body, start.q)
-    previous_velocity, height_errors, velocity_errors = start.body.v_com_world, [], []
-    for step in range(3000):
+    previous, errors = start.body.v_com_world, {"height": [], "velocity": [], "orientation": []}
+    for step in range(steps):
         m = sim.measure()
-        acceleration = (m.body.v_com_world - previous_velocity) / sim.physics_dt_s if step else np.zeros(3)
-        previous_velocity = m.body.v_com_world
-        estimate = estimator.update(imu.read(m.body, acceleration), m.q, m.dq, m.foot_contact)
+        acceleration = (m.body.v_com_world - previous) / sim.physics_dt_s if step else np.zeros(3)
+        previous = m.body.v_com_world
+        torques = controller.joint_torques(sim.t, m.body, m.q, m.dq)
+        estimate = estimator.update(imu.read(m.body, acceleration), m.q, m.dq, contacts(m, gait))
         if step > 500:
-            height_errors.append(estimate.p_com_world[2] - m.body.p_com_world[2])
-            velocity_errors.append(estimate.v_com_world - m.body.v_com_world)
-        sim.step(controller.joint_torques(sim.t, m.body, m.q, m.dq))
-    velocity_rms = np.sqrt(np.mean(np.square(velocity_errors), axis=0))
-    assert np.abs(height_errors).max() < 0.01  # measured 2.4 mm
+            reference = controller.last_command.reference
+            errors["height"].append(estimate.p_com_world[2] - m.body.p_com_world[2])
+            errors["velocity"].append(estimate.v_com_world - m.body.v_com_world)
+            rotation_error = reference.R_world_from_body[0].T @ m.body.R_world_from_body
+            errors["orientation"].append(np.linalg.norm(so3.log(rotation_error)))
+        sim.step(torques)
+    return {k: np.asarray(v) for k, v in errors.items()}
+
+
+@pytest.mark.slow
+def test_complementary_filter_tracks_the_trotting_body_with_true_contacts(sim):
+    errors = trot_with_estimator(sim, GaitSchedule(WALKING_TROT), 3000, lambda m, gait: m.foot_contact)
+    velocity_rms = np.sqrt(np.mean(np.square(errors["velocity"]), axis=0))
+    assert np.abs(errors["height"]).max() < 0.01  # measured 2.4 mm
     assert velocity_rms[2] < 0.03 and velocity_rms[1] < 0.03  # measured 0.011, 0.011
     assert velocity_rms[0] < 0.08  # measured 0.044 (x absorbs accelerometer bias and foot slip)
 
 
 @pytest.mark.slow
 def test_event_based_trot_detects_every_touchdown_and_feeds_the_estimator(sim):
-    from envs.imu import SimulatedImu
     from rfmpc.contact import KneeMomentumObserver
-    from rfmpc.estimation import ComplementaryFilter
     from rfmpc.event_gait import EventBasedGait
 
-    start = sim.reset()
-    shank = 0.035 * PANTHER.shank_length_m**2 / 3 + 0.001 * PANTHER.shank_length_m**2
+    observer = KneeMomentumObserver(LegMassModel().knee_inertia(), 100.0, sim.physics_dt_s)
     gait = EventBasedGait(
-        GaitSchedule(WALKING_TROT), KneeMomentumObserver(shank, 100.0, sim.physics_dt_s), threshold_Nm=0.3,
-        late_depth_m=0.04, late_timeout_s=0.05,
-    )  # fmt: skip
-    ramp = VelocityRampReference(PANTHER, PlanarCommand(vx=0.5), accel_mps2=0.5)
-    controller = LocomotionController(
-        RFMPC(EXP_TROT_WALK), gait, RampReference(ramp), PANTHER, foothold_gain=0.8
+        GaitSchedule(WALKING_TROT), observer, threshold_Nm=0.3, late_depth_m=0.04, late_timeout_s=0.05
     )
-    imu = SimulatedImu(np.random.default_rng(1))
-    estimator = ComplementaryFilter(PANTHER, sim.physics_dt_s)
-    estimator.reset(start.body.p_com_world, start.body.v_com_world, start.body.R_world_from_body, start.q)
-    previous, height_errors, orientation_errors = start.body.v_com_world, [], []
-    for step in range(4000):
-        m = sim.measure()
-        acceleration = (m.body.v_com_world - previous) / sim.physics_dt_s if step else np.zeros(3)
-        previous = m.body.v_com_world
-        torques = controller.joint_torques(sim.t, m.body, m.q, m.dq)
-        estimate = estimator.update(imu.read(m.body, acceleration), m.q, m.dq, gait.in_stance(sim.t))
-        if step > 500:
-            height_errors.append(estimate.p_com_world[2] - m.body.p_com_world[2])
-            reference = controller.last_command.reference
-            orientation_errors.append(
-                np.linalg.norm(so3.log(reference.R_world_from_body[0].T @ m.body.R_world_from_body))
-            )
-        sim.step(torques)
+    errors = trot_with_estimator(sim, gait, 4000, lambda m, g: g.in_stance(sim.t))
     kinds = [kind for _, _, kind in gait.touchdown_times]
     assert len(kinds) >= 30 and "timeout" not in kinds  # measured: every touchdown seen by the observer
-    assert max(orientation_errors) < 0.06  # measured 0.027
-    assert np.abs(height_errors).max() < 0.01  # measured 3 mm
+    assert errors["orientation"].max() < 0.06  # measured 0.027
+    assert np.abs(errors["height"]).max() < 0.01  # measured 3 mm
