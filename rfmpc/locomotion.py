@@ -1,9 +1,11 @@
 """The locomotion controller: gait FSM + references + MPC + footholds + swing-foot trajectories.
 
-One :class:`LocomotionController` drives any body it is given measured states of (the SRB plant of
-the paper's studies now; the multibody robot later): per MPC tick it samples the contact schedule
-over the horizon, asks its reference source for the horizon reference, runs the MPC and plans the
-swing feet toward the capture-point footholds (eq. 50).
+One :class:`LocomotionController` drives any body it is given measured states of. Per MPC tick
+(:meth:`LocomotionController.update`) it samples the contact schedule over the horizon, asks its
+reference source for the horizon reference, runs the MPC and plans the swing feet toward the
+capture-point footholds (eq. 50); the SRB plant of the paper's studies takes those forces and feet
+directly. A jointed robot calls :meth:`LocomotionController.joint_torques` every servo step
+(measured body state and joints in, joint torques out), the same in PyBullet and on hardware.
 """
 
 from __future__ import annotations
@@ -26,7 +28,12 @@ from rfmpc.srb import BodyState
 
 
 class ContactPlan(Protocol):
-    """A contact schedule: :class:`rfmpc.gait.GaitSchedule` or an aperiodic phase sequence."""
+    """A contact schedule: :class:`rfmpc.gait.GaitSchedule` or an aperiodic phase sequence.
+
+    An event-based plan (:class:`rfmpc.event_gait.EventBasedGait`) also has ``observe(t, dq_knee,
+    tau_knee)``, called every servo step with the knee rates and last torques, and
+    ``late_legs(t)`` with ``late_depth_m``, whose feet are sent below the foothold.
+    """
 
     @property
     def stance_duration_s(self) -> float:
