@@ -11,6 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from rfmpc.leg_dynamics import LegInertia
 from rfmpc.robot import LEG_NAMES, PANTHER, ActuatorParams, RobotParams
 
 URDF_PATH = Path(__file__).with_name("assets") / "panther.urdf"
@@ -40,6 +43,28 @@ class LegMassModel:
 
 JOINT_LIMITS_RAD = {"abad": (-0.7, 0.7), "hip": (-2.2, 2.2), "knee": (-2.7, -0.2)}
 """Joint ranges [rad] (assumptions: knees bend backward only)."""
+
+
+def leg_inertia(leg: int, robot: RobotParams = PANTHER, legs: LegMassModel | None = None) -> LegInertia:
+    """The URDF's links of leg ``leg`` (0..3) as :class:`rfmpc.leg_dynamics.LegInertia`."""
+    legs = LegMassModel() if legs is None else legs
+    side = 1.0 if LEG_NAMES[leg].endswith("L") else -1.0
+    l1, l2 = robot.thigh_length_m, robot.shank_length_m
+    shank_mass = legs.shank_kg + legs.foot_kg
+    shank_com = (legs.shank_kg * (-l2 / 2) + legs.foot_kg * (-l2)) / shank_mass
+    # rod about its own centre, moved to the lumped centre of mass (parallel axis), plus the foot
+    rod = np.array(_rod(legs.shank_kg, l2))
+    foot_own = 1e-8  # the foot link's own (tiny) inertia in the URDF
+    shank_transverse = (
+        rod[0] + legs.shank_kg * (-l2 / 2 - shank_com) ** 2 + legs.foot_kg * (-l2 - shank_com) ** 2 + foot_own
+    )
+    return LegInertia(
+        masses=(legs.abad_kg, legs.thigh_kg, shank_mass),
+        coms=(np.array([0.0, side * robot.abad_offset_m / 2, 0.0]), np.array([0.0, 0.0, -l1 / 2]),
+              np.array([0.0, 0.0, shank_com])),
+        inertias=(np.diag([1e-5, 1e-5, 1e-5]), np.diag(_rod(legs.thigh_kg, l1)),
+                  np.diag([shank_transverse, shank_transverse, rod[2] + foot_own])),
+    )  # fmt: skip
 
 
 def realizable_inertia(

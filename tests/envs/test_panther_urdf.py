@@ -99,3 +99,30 @@ def test_link_lengths_at_zero_angles(sim):
         hip = np.asarray(client.getLinkState(robot, names[f"{name}_hip"], computeForwardKinematics=True)[4])
         assert np.linalg.norm(knee - hip) == pytest.approx(PANTHER.thigh_length_m)
         assert np.linalg.norm(foot - knee) == pytest.approx(PANTHER.shank_length_m)
+
+
+def test_leg_dynamics_match_pybullet_inverse_dynamics(sim):
+    from envs.panther_urdf import leg_inertia
+    from rfmpc.leg_dynamics import bias_torques, inverse_dynamics, mass_matrix
+
+    client, _ = sim
+    robot = client.loadURDF(str(URDF_PATH), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True,
+                            flags=pybullet.URDF_USE_INERTIA_FROM_FILE)  # fmt: skip
+    client.setGravity(0, 0, -9.81)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = np.concatenate([rng.uniform([-0.5, -1.2, -2.4], [0.5, 1.2, -0.4]) for _ in range(4)])
+        dq, ddq = rng.normal(size=12) * 3.0, rng.normal(size=12) * 20.0
+        expected = np.asarray(client.calculateInverseDynamics(robot, list(q), list(dq), list(ddq)))
+        full_mass = np.asarray(client.calculateMassMatrix(robot, list(q)))
+        for leg in range(4):
+            joints = slice(3 * leg, 3 * leg + 3)
+            inertia = leg_inertia(leg)
+            ours = inverse_dynamics(leg, q[joints], dq[joints], ddq[joints], PANTHER, inertia)
+            np.testing.assert_allclose(ours, expected[joints], atol=1e-9, rtol=1e-6)
+            np.testing.assert_allclose(mass_matrix(leg, q[joints], PANTHER, inertia), full_mass[joints, joints],
+                                       atol=1e-10, rtol=1e-6)  # fmt: skip
+            h = bias_torques(leg, q[joints], dq[joints], PANTHER, inertia)
+            np.testing.assert_allclose(
+                mass_matrix(leg, q[joints], PANTHER, inertia) @ ddq[joints] + h, ours, atol=1e-12
+            )
