@@ -120,9 +120,7 @@ def test_leg_dynamics_match_pybullet_inverse_dynamics(sim):
             inertia = leg_inertia(leg)
             ours = inverse_dynamics(leg, q[joints], dq[joints], ddq[joints], PANTHER, inertia)
             np.testing.assert_allclose(ours, expected[joints], atol=1e-9, rtol=1e-6)
-            np.testing.assert_allclose(mass_matrix(leg, q[joints], PANTHER, inertia), full_mass[joints, joints],
-                                       atol=1e-10, rtol=1e-6)  # fmt: skip
+            mass = mass_matrix(leg, q[joints], PANTHER, inertia)
+            np.testing.assert_allclose(mass, full_mass[joints, joints], atol=1e-10, rtol=1e-6)
             h = bias_torques(leg, q[joints], dq[joints], PANTHER, inertia)
-            np.testing.assert_allclose(
-                mass_matrix(leg, q[joints], PANTHER, inertia) @ ddq[joints] + h, ours, atol=1e-12
-            )
+            np.testing.assert_allclose(mass @ ddq[joints] + h, ours, atol=1e-12)
