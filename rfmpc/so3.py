@@ -47,12 +47,31 @@ def vec(m: np.ndarray) -> np.ndarray:
 
 
 def exp(v: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) [rad] -> rotation matrix (3, 3), Rodrigues' formula."""
-    angle = float(np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
-    k = hat(v)
-    if angle < _SMALL_ANGLE:
-        return np.eye(3) + k + 0.5 * (k @ k)
-    return np.eye(3) + (np.sin(angle) / angle) * k + ((1.0 - np.cos(angle)) / angle**2) * (k @ k)
+    """Rotation vector (3,) [rad] -> rotation matrix (3, 3), Rodrigues' formula.
+
+    R = cos(t) I + (sin(t)/t) hat(v) + ((1 - cos(t))/t^2) v v^T, t = |v|, written out element by
+    element (this runs four times per integration step), with Taylor series below t = 1e-4.
+    """
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-8:
+        a, b, c = (
+            1.0 - t2 / 6.0 + t2 * t2 / 120.0,
+            0.5 - t2 / 24.0 + t2 * t2 / 720.0,
+            1.0 - t2 / 2.0 + t2 * t2 / 24.0,
+        )
+    else:
+        t = np.sqrt(t2)
+        c = float(np.cos(t))
+        a, b = float(np.sin(t)) / t, (1.0 - c) / t2
+    bx, by, bz = b * x, b * y, b * z
+    return np.array(
+        [
+            [c + bx * x, bx * y - a * z, bx * z + a * y],
+            [bx * y + a * z, c + by * y, by * z - a * x],
+            [bx * z - a * y, by * z + a * x, c + bz * z],
+        ]
+    )
 
 
 def log(rotation: np.ndarray) -> np.ndarray:

@@ -89,6 +89,11 @@ def srb_accelerations(
     return p_ddot, omega_dot
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for (3,) arrays (np.cross costs ten times more on such small inputs)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def rk4_step(
     state: BodyState,
     forces_world: np.ndarray,
@@ -102,24 +107,34 @@ def rk4_step(
     The orientation is integrated in exponential coordinates theta about the start rotation,
     R = R0 exp(theta^), with theta_dot = dexp^-1_{-theta}(omega) (body-frame omega) truncated
     after the theta^2 term, which keeps the scheme fourth order. Feet, forces and the external
-    wrench are held over dt [s].
+    wrench are held over dt [s]; the dynamics are eq. 4, as :func:`srb_accelerations`.
     """
+    # Held inputs: sum_i r_i x u_i = sum_i p_f,i x u_i - p x sum_i u_i, so only p x F varies.
+    feet_force = forces_world.sum(axis=0)
+    torque_feet = np.cross(p_feet_world, forces_world).sum(axis=0)
+    total_force = feet_force if external is None else feet_force + external.force_world
+    inertia = np.asarray(robot.inertia_body, dtype=float)
+    p_ddot = total_force / robot.mass_kg + GRAVITY_WORLD
+    r0 = state.R_world_from_body
 
-    def derivative(p, v, theta, omega):
-        stage = BodyState(p, v, r0 @ so3.exp(theta), omega)
-        a, alpha = srb_accelerations(stage, forces_world, p_feet_world, robot, external)
-        cross = np.cross(theta, omega)
-        theta_dot = omega + 0.5 * cross + np.cross(theta, cross) / 12.0
-        return v, a, theta_dot, alpha
+    def derivative(p, theta, omega):
+        rotation = r0 @ so3.exp(theta)
+        torque = torque_feet - _cross(p, feet_force)
+        if external is not None:
+            torque = torque + _cross(rotation @ external.point_body, external.force_world)
+        omega_dot = (rotation.T @ torque - _cross(omega, inertia * omega)) / inertia
+        twist = _cross(theta, omega)
+        theta_dot = omega + 0.5 * twist + _cross(theta, twist) / 12.0
+        return theta_dot, omega_dot
 
-    p0, v0, r0, w0 = state.p_com_world, state.v_com_world, state.R_world_from_body, state.omega_body
+    p0, v0, w0 = state.p_com_world, state.v_com_world, state.omega_body
     zero = np.zeros(3)
-    k1 = derivative(p0, v0, zero, w0)
-    k2 = derivative(*(x + 0.5 * dt * dx for x, dx in zip((p0, v0, zero, w0), k1)))
-    k3 = derivative(*(x + 0.5 * dt * dx for x, dx in zip((p0, v0, zero, w0), k2)))
-    k4 = derivative(*(x + dt * dx for x, dx in zip((p0, v0, zero, w0), k3)))
-    p1, v1, theta1, w1 = (
-        x + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
-        for x, a, b, c, d in zip((p0, v0, zero, w0), k1, k2, k3, k4)
-    )
-    return BodyState(p1, v1, r0 @ so3.exp(theta1), w1)
+    h = 0.5 * dt
+    # translation under a constant force is exact: p(t) = p0 + v0 t + a t^2 / 2
+    t1, a1 = derivative(p0, zero, w0)
+    t2, a2 = derivative(p0 + h * v0 + 0.5 * h * h * p_ddot, h * t1, w0 + h * a1)
+    t3, a3 = derivative(p0 + h * v0 + 0.5 * h * h * p_ddot, h * t2, w0 + h * a2)
+    t4, a4 = derivative(p0 + dt * v0 + 0.5 * dt * dt * p_ddot, dt * t3, w0 + dt * a3)
+    theta = dt / 6.0 * (t1 + 2.0 * t2 + 2.0 * t3 + t4)
+    omega = w0 + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return BodyState(p0 + dt * v0 + 0.5 * dt * dt * p_ddot, v0 + dt * p_ddot, r0 @ so3.exp(theta), omega)

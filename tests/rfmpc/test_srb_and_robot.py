@@ -67,3 +67,15 @@ def test_capture_point_footholds_lie_under_the_shoulders_at_rest_and_step_ahead_
     fast = BodyState(rest.p_com_world, np.array([5.0, 0.0, 0.0]), np.eye(3), np.zeros(3))
     clipped = capture_point_footholds(fast, np.zeros(3), 0.3, PANTHER)
     np.testing.assert_allclose(clipped[:, 0] - FEET[:, 0], 0.15)
+
+
+def test_rk4_step_agrees_with_the_accelerations_of_eq_4_including_an_external_wrench():
+    state = BodyState(np.array([0.02, -0.01, 0.21]), np.array([0.3, 0.1, -0.2]),
+                      so3.exp(np.array([0.2, -0.1, 0.4])), np.array([1.0, -2.0, 3.0]))  # fmt: skip
+    forces = np.array([[1.0, 2.0, 12.0], [-1.0, 0.5, 14.0], [0.0, -1.0, 13.0], [2.0, 0.0, 11.0]])
+    wrench = ExternalWrench(np.array([3.0, 10.0, -2.0]), np.array([0.15, -0.094, 0.02]))
+    dt = 1e-6
+    after = rk4_step(state, forces, FEET, PANTHER, dt, wrench)
+    p_ddot, omega_dot = srb_accelerations(state, forces, FEET, PANTHER, wrench)
+    np.testing.assert_allclose((after.v_com_world - state.v_com_world) / dt, p_ddot, rtol=1e-6)
+    np.testing.assert_allclose((after.omega_body - state.omega_body) / dt, omega_dot, rtol=1e-4, atol=1e-4)
