@@ -180,7 +180,7 @@ class CondensedQPBuilder:
 
         Args:
             A, B, c: (12, 12), (12, 12), (12,) for one LTI model (scheme 2), or stacked
-                (N, 12, 12), (N, 12, 12), (N, 12) for an LTV model (scheme 1, EA-MPC).
+                (N, 12, 12), (N, 12, 12), (N, 12) for an LTV model (scheme 1).
             x0: (12,) initial MPC state.
             x_ref: (N, 12) targets for x_1..x_N (orientation entries already hold the affine
                 error offset, eq. 32).

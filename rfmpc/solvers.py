@@ -172,7 +172,7 @@ class QpsolversSolver:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 solution = qpsolvers.solve_problem(problem, solver=self.name, **self.options)
-        except Exception:
+        except Exception:  # any backend's exception is a failed status, never a crash of the loop
             return SolverOutput(None, QPStatus.FAILED, -1, time.perf_counter() - start)
         x = solution.x
         if not solution.found or x is None or not np.isfinite(x).all():
