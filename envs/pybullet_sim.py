@@ -72,6 +72,7 @@ class PyBulletPanther:
         self.robot = robot
         self.physics_dt_s = float(physics_dt_s)
         self.foot_radius_m = robot.foot_radius_m
+        self.ground_friction = float(friction)
         self.client = bullet_client.BulletClient(connection_mode=pybullet.GUI if render else pybullet.DIRECT)
         client = self.client
         client.setGravity(0.0, 0.0, -9.81)
@@ -109,12 +110,14 @@ class PyBulletPanther:
             ]
         )
 
-    def reset(self, height_m: float | None = None, p_xy: tuple[float, float] = (0.0, 0.0)) -> Measurement:
-        """Stand at rest with feet on the ground (base ``height_m`` above the foot contact points)."""
+    def reset(
+        self, height_m: float | None = None, p_xy: tuple[float, float] = (0.0, 0.0), ground_z_m: float = 0.0
+    ) -> Measurement:
+        """Stand at rest, base ``height_m`` above the foot contact points, feet at ``ground_z_m``."""
         height = self.robot.nominal_height_m if height_m is None else height_m
         client = self.client
         client.resetBasePositionAndOrientation(
-            self.body_id, [p_xy[0], p_xy[1], height + self.foot_radius_m], [0.0, 0.0, 0.0, 1.0]
+            self.body_id, [p_xy[0], p_xy[1], ground_z_m + height + self.foot_radius_m], [0.0, 0.0, 0.0, 1.0]
         )
         client.resetBaseVelocity(self.body_id, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
         for joint, angle in zip(self.joint_ids, self.nominal_joint_angles(height)):

@@ -171,3 +171,27 @@ def test_event_based_trot_detects_every_touchdown_and_feeds_the_estimator(sim):
     assert len(kinds) >= 30 and "timeout" not in kinds  # measured: every touchdown seen by the observer
     assert errors["orientation"].max() < 0.06  # measured 0.027
     assert np.abs(errors["height"]).max() < 0.01  # measured 3 mm
+
+
+@pytest.mark.slow
+def test_balances_on_a_rocking_platform_with_the_body_nearly_level(sim):
+    from envs.platform import RockingMotion, RockingPlatform
+
+    platform = RockingPlatform(sim, RockingMotion(amplitude_rad=0.15, frequency_hz=0.5))
+    sim.reset(ground_z_m=platform.top_height_m)
+    height = platform.top_height_m + PANTHER.nominal_height_m
+    controller = LocomotionController(
+        RFMPC(EXP_POSE), GaitSchedule(STAND), PoseReference([0.0, 0.0, height], np.eye(3), PANTHER), PANTHER
+    )
+    body_tilt, board_tilt = [], []
+    for step in range(5000):
+        platform.drive(sim.t)
+        m = sim.measure()
+        sim.step(controller.joint_torques(sim.t, m.body, m.q, m.dq))
+        if step > 1000:
+            body_tilt.append(np.arccos(np.clip(m.body.R_world_from_body[2, 2], -1.0, 1.0)))
+            board_tilt.append(platform.tilt_rad())
+    assert max(board_tilt) > 0.14
+    assert max(body_tilt) < 0.1 * max(board_tilt)  # measured 0.0025 rad against 0.15 rad
+    assert platform.feet_on_board().all()
+    assert abs(sim.measure().body.p_com_world[2] - height) < 0.02
