@@ -297,6 +297,29 @@ class GaitSchedule:
         _, _, m = self._dwell(t)
         return np.where(m < self._stance, 0.0, np.maximum(self._period - (m - TIME_EPS_S), 0.0))
 
+    def retimed(self, params: GaitParams, t_s: float) -> GaitSchedule:
+        """A schedule with ``params``' stance and swing durations that continues this one at ``t_s``.
+
+        Every leg keeps its progress through its current stance or swing (so no leg jumps between
+        stance and swing at ``t_s``); from then on stances last ``params.stance_s`` and swings
+        ``params.swing_s``. ``params.offsets`` is not used: the legs' relative phases come from
+        where they are now. The result describes times from ``t_s`` on.
+        """
+        if params.always_stance:
+            return GaitSchedule(params, t_s)
+        stance = self.in_stance(t_s)
+        progress = np.where(stance, self.stance_progress(t_s), self.swing_progress(t_s))
+        starts = np.where(
+            stance, t_s - progress * params.stance_s, t_s - params.stance_s - progress * params.swing_s
+        )
+        period = params.period_s
+        # Start two periods back, so at t_s every leg is past its (lengthened) first stance.
+        t0 = t_s - 2.0 * period
+        offsets = np.mod((starts - t0) / period, 1.0)
+        offsets = np.where(offsets >= 1.0 - 1e-12, 0.0, offsets)
+        retimed = GaitParams(params.name, params.stance_s, params.swing_s, tuple(float(o) for o in offsets))
+        return GaitSchedule(retimed, t0)
+
     def contact_schedule(self, t: float, n_steps: int, dt_s: float) -> np.ndarray:
         """Contact schedule over a prediction horizon.
 

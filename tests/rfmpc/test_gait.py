@@ -514,3 +514,30 @@ def test_bad_schedule_arguments() -> None:
     with pytest.raises(ConfigError):
         GaitSchedule("walking_trot", 0.0)  # type: ignore[arg-type]
     assert s.contact_schedule(0.0, np.int64(3), 0.01).shape == (3, 4)
+
+
+def test_retimed_schedule_continues_every_leg_where_it_is():
+    schedule = GaitSchedule(WALKING_TROT, 0.0)
+    faster = GaitParams("faster", stance_s=0.2, swing_s=0.1, offsets=(0.0, 0.5, 0.5, 0.0))
+    for t in (0.37, 0.52, 1.234):
+        new = schedule.retimed(faster, t)
+        np.testing.assert_array_equal(new.in_stance(t), schedule.in_stance(t))
+        stance = schedule.in_stance(t)
+        np.testing.assert_allclose(
+            np.where(stance, new.stance_progress(t), new.swing_progress(t)),
+            np.where(stance, schedule.stance_progress(t), schedule.swing_progress(t)),
+            atol=1e-9,
+        )
+        # the rest of the current phase and every later one follow the new durations
+        remaining = np.where(
+            stance, (1.0 - schedule.stance_progress(t)) * 0.2, (1.0 - schedule.swing_progress(t)) * 0.1
+        )
+        to_switch = np.where(stance, new.time_to_liftoff(t), new.time_to_touchdown(t))
+        np.testing.assert_allclose(to_switch, remaining, atol=1e-9)
+        later = t + remaining.max() + 0.3  # one full new period after every leg switched
+        np.testing.assert_array_equal(new.in_stance(later), new.in_stance(later - 0.3))
+
+
+def test_retimed_into_stand_holds_every_leg_down():
+    schedule = GaitSchedule(WALKING_TROT, 0.0)
+    assert schedule.retimed(STAND, 0.4).in_stance(0.5).all()
