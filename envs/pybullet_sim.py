@@ -143,6 +143,29 @@ class PyBulletPanther:
         body = BodyState(np.array(position), np.array(velocity), rotation, rotation.T @ np.array(omega_world))
         return Measurement(body, q, dq, np.array([foot in touching for foot in self.foot_ids]))
 
+    def show(self, body: BodyState, q: np.ndarray) -> None:
+        """Pose the robot (base state and (12,) joint angles) without simulating, for rendering."""
+        self.client.resetBasePositionAndOrientation(
+            self.body_id, body.p_com_world.tolist(), quaternion_from_rotation(body.R_world_from_body)
+        )
+        for joint, angle in zip(self.joint_ids, q):
+            self.client.resetJointState(self.body_id, joint, float(angle))
+
+    def camera_image(self, target_world: np.ndarray, width: int = 320, height: int = 240) -> np.ndarray:
+        """(height, width, 3) uint8 frame from a camera 1 m to the robot's side-front, TinyRenderer."""
+        client = self.client
+        view = client.computeViewMatrixFromYawPitchRoll(
+            cameraTargetPosition=[float(target_world[0]), float(target_world[1]), 0.15], distance=1.0,
+            yaw=35.0, pitch=-20.0, roll=0.0, upAxisIndex=2,
+        )  # fmt: skip
+        projection = client.computeProjectionMatrixFOV(
+            fov=60.0, aspect=width / height, nearVal=0.05, farVal=10.0
+        )
+        _, _, rgba, _, _ = client.getCameraImage(
+            width, height, view, projection, renderer=pybullet.ER_TINY_RENDERER
+        )
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
+
     def step(self, torques: np.ndarray) -> None:
         """Apply (12,) joint torques [N m] for one physics step."""
         self.client.setJointMotorControlArray(

@@ -297,13 +297,15 @@ class GaitSchedule:
         _, _, m = self._dwell(t)
         return np.where(m < self._stance, 0.0, np.maximum(self._period - (m - TIME_EPS_S), 0.0))
 
-    def retimed(self, params: GaitParams, t_s: float) -> GaitSchedule:
+    def retimed(self, params: GaitParams, t_s: float, phase_shift: np.ndarray | None = None) -> GaitSchedule:
         """A schedule with ``params``' stance and swing durations that continues this one at ``t_s``.
 
         Every leg keeps its progress through its current stance or swing (so no leg jumps between
         stance and swing at ``t_s``); from then on stances last ``params.stance_s`` and swings
         ``params.swing_s``. ``params.offsets`` is not used: the legs' relative phases come from
-        where they are now. The result describes times from ``t_s`` on.
+        where they are now, advanced by ``phase_shift`` (4,) fractions of the new period if given
+        (a shift can move a leg into its other phase at once). The result describes times from
+        ``t_s`` on.
         """
         if params.always_stance:
             return GaitSchedule(params, t_s)

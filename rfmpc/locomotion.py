@@ -91,6 +91,35 @@ class PoseReference:
         return pose_reference(self.p_com_world, self.R_world_from_body, contact, self.robot)
 
 
+class OffsetReference:
+    """Another :class:`ReferenceSource` with its height raised by ``height_m`` and its pitch turned by
+    ``pitch_rad`` (about the body y-axis): a policy's body-reference offsets."""
+
+    def __init__(self, base: ReferenceSource) -> None:
+        self.base = base
+        self.height_m = 0.0
+        self.pitch_rad = 0.0
+
+    def horizon(
+        self, t_s: float, contact: np.ndarray, dt_pred_s: float, state: BodyState, p_feet_world: np.ndarray
+    ) -> HorizonReference:
+        """The base reference, offset."""
+        reference = self.base.horizon(t_s, contact, dt_pred_s, state, p_feet_world)
+        if self.height_m == 0.0 and self.pitch_rad == 0.0:
+            return reference
+        p = reference.p_com_world.copy()
+        p[:, 2] += self.height_m
+        rotations = reference.R_world_from_body @ rot_y(self.pitch_rad)
+        return HorizonReference(
+            p,
+            reference.v_com_world,
+            rotations,
+            reference.omega_body,
+            reference.forces_world,
+            reference.contact,
+        )
+
+
 class BoundingReference:
     """The impulse-scaled Bezier bound (notes section 4.3) with an x-y velocity ramp.
 
@@ -193,6 +222,8 @@ class LocomotionController:
         self.swing_height_m = swing_height_m
         self.actuators = ActuatorParams() if actuators is None else actuators
         self.swing_gains = SwingGains() if swing_gains is None else swing_gains
+        self.foothold_offsets_world = np.zeros((4, 3))
+        """(4, 3) offsets added to the capture-point footholds [m] (a policy's foothold residuals)."""
         self._liftoff = robot.nominal_feet_world()
         self._was_stance = np.ones(4, dtype=bool)
         self._next_mpc_s = -np.inf
@@ -219,6 +250,7 @@ class LocomotionController:
             targets = capture_point_footholds(
                 state, reference.v_com_world[0], self.gait.stance_duration_s, self.robot, self.foothold_gain
             )
+            targets += self.foothold_offsets_world
             progress = self.gait.swing_progress(t_s)[swing]
             feet[swing] = swing_foot_position(
                 self._liftoff[swing], targets[swing], progress, self.swing_height_m
@@ -226,7 +258,8 @@ class LocomotionController:
             late_legs = getattr(self.gait, "late_legs", None)  # event-based gaits: reach for the ground
             if late_legs is not None:
                 feet[late_legs(t_s), 2] -= self.gait.late_depth_m
-        return LocomotionCommand(result, feet, reference)
+        self._command = LocomotionCommand(result, feet, reference)
+        return self._command
 
     @property
     def last_command(self) -> LocomotionCommand | None:
@@ -244,9 +277,7 @@ class LocomotionController:
         if observe is not None and self._last_torques is not None:
             observe(t_s, dq[KNEE_JOINTS], self._last_torques[KNEE_JOINTS])
         if t_s >= self._next_mpc_s - 1e-9:
-            self._command = self.update(
-                t_s, body, feet_world(body.p_com_world, body.R_world_from_body, q, self.robot)
-            )
+            self.update(t_s, body, feet_world(body.p_com_world, body.R_world_from_body, q, self.robot))
             period = 1.0 / self.mpc.config.rate_hz
             self._next_mpc_s = t_s + period if np.isinf(self._next_mpc_s) else self._next_mpc_s + period
         command = self._command

@@ -1,0 +1,331 @@
+"""Gymnasium environments of Panther with RF-MPC as the low-level stabiliser.
+
+``Panther/Trot-v0`` and ``Panther/Pose-v0``, each with ``backend="pybullet"`` (full multibody,
+default) or ``backend="srb"`` (the nonlinear single-rigid-body plant of the paper, for fast training).
+
+**The loop.** Every ``decision_period_s`` (0.04 s) the agent's action sets the gait timing, foothold
+residuals and body-reference offsets below; in between, the :class:`rfmpc.locomotion.LocomotionController`
+runs RF-MPC at the Table II rate (250 Hz Exp. gains on PyBullet, 100 Hz Sim. gains on the SRB plant)
+and, on PyBullet, the stance and swing joint torques at 1 kHz. The zero action is exactly the pure
+RF-MPC baseline.
+
+**Action** (Box [-1, 1]^17, float32), each entry scaled to a physical range:
+
+| index | meaning | range at +-1 |
+|---|---|---|
+| 0, 1 | stance and swing duration, relative to the gait's | +-30 % |
+| 2-5 | phase shift of legs FL, FR, HL, HR, fraction of the period (applied once per decision) | +-0.05 |
+| 6-13 | foothold residual (x, y) per leg, world frame | +-0.05 m |
+| 14 | forward-velocity command offset (trot) / none (pose) | +-0.3 m/s |
+| 15 | body height offset | +-0.03 m |
+| 16 | body pitch offset | +-0.15 rad |
+
+**Observation** (float32, 68, each entry clipped to a physical bound): R_world_from_body (9,
+row-major), body angular velocity (3), CoM velocity in {B} (3), CoM height (1), joint angles (12)
+and rates (12), gait phase as sin and cos per leg (8), command (3), last action (17). On the SRB
+backend the joint angles come from the inverse kinematics of the kinematic feet.
+
+**Reward**, the sum of the terms reported in ``info["reward_terms"]``: velocity tracking
+exp(-|v_xy - v_cmd|^2 / 0.25^2) (trot) or pose tracking exp(-|log(R_cmd^T R)|^2 / 0.1^2) (pose),
+yaw-rate tracking 0.5 exp(-(w_z - w_cmd)^2 / 0.5^2), tilt -2 (1 - R_zz), height -20 (z - z_d)^2, alive 0.2,
+and -1 per failed QP. An episode terminates when the body falls (CoM below 0.1 m, tilt above
+1 rad, or a non-finite state); the time limit comes from the registration (10 s).
+"""
+
+from __future__ import annotations
+
+import os
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from envs.srb_sim import SRBSimulator
+from rfmpc import so3
+from rfmpc.config import EXP_POSE, EXP_TROT_WALK, SIM_POSE, SIM_TROT_WALK
+from rfmpc.errors import ShapeError
+from rfmpc.gait import STAND, WALKING_TROT, GaitParams, GaitSchedule
+from rfmpc.leg import inverse_kinematics
+from rfmpc.locomotion import LocomotionController, OffsetReference, PoseReference, RampReference
+from rfmpc.mpc import RFMPC
+from rfmpc.reference import PlanarCommand, VelocityRampReference
+from rfmpc.robot import PANTHER
+from rfmpc.srb import BodyState
+
+ACTION_SIZE = 17
+OBSERVATION_SIZE = 68
+PHYSICS_DT_S = 0.001
+FOOTHOLD_GAIN = 0.8  # the authors' code's variant of eq. 50 (docs/paper-results.md)
+DURATION_RANGE, PHASE_RANGE, FOOTHOLD_RANGE_M = 0.3, 0.05, 0.05
+VELOCITY_RANGE_MPS, HEIGHT_RANGE_M, PITCH_RANGE_RAD = 0.3, 0.03, 0.15
+# Observation bounds: entries are clipped to these (physical limits well beyond normal motion).
+_OBSERVATION_BOUNDS = np.concatenate(
+    [
+        np.full(9, 1.0),  # rotation matrix entries
+        np.full(3, 50.0),  # body angular velocity [rad/s]
+        np.full(3, 10.0),  # body-frame CoM velocity [m/s]
+        [2.0],  # CoM height [m] (lower bound -2 as well: symmetric box)
+        np.full(12, np.pi),  # joint angles [rad]
+        np.full(12, 200.0),  # joint rates [rad/s]
+        np.full(8, 1.0),  # gait phase sin, cos
+        np.full(3, 5.0),  # command
+        np.full(ACTION_SIZE, 1.0),  # last action
+    ]
+).astype(np.float32)
+TASKS = ("trot", "pose")
+BACKENDS = ("pybullet", "srb")
+
+
+class PantherEnv(gymnasium.Env):
+    """Panther with RF-MPC underneath; see the module docstring for spaces, reward and timing.
+
+    Args:
+        task: "trot" or "pose".
+        backend: "pybullet" (multibody) or "srb" (single rigid body).
+        command: (vx [m/s], vy [m/s], yaw rate [rad/s]) for the trot; (height offset [m], pitch [rad],
+            yaw [rad]) of the commanded pose for the pose task.
+        decision_period_s: time between actions (a multiple of the MPC period).
+        render_mode: None, "rgb_array" (headless TinyRenderer) or "human".
+        timing_in_info: put the wall-clock MPC solve time in ``info["mpc_solve_ms"]`` (default).
+            Gymnasium's ``check_env`` compares the info of two identical steps, which wall-clock
+            times can never pass; with False the time is only in :attr:`last_mpc_solve_ms`.
+    """
+
+    metadata = {"render_modes": ("rgb_array", "human"), "render_fps": 25}  # noqa: RUF012 - gymnasium's name
+
+    def __init__(
+        self,
+        task: str = "trot",
+        backend: str = "pybullet",
+        command: tuple[float, float, float] | None = None,
+        decision_period_s: float = 0.04,
+        render_mode: str | None = None,
+        timing_in_info: bool = True,
+    ) -> None:
+        if task not in TASKS or backend not in BACKENDS:
+            raise ValueError(
+                f"task must be one of {TASKS} and backend one of {BACKENDS}, got {task!r}, {backend!r}"
+            )
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {render_mode!r}")
+        self.task, self.backend, self.render_mode = task, backend, render_mode
+        default = (0.5, 0.0, 0.0) if task == "trot" else (0.0, 0.0, 0.0)
+        self.command = np.asarray(default if command is None else command, dtype=float)
+        if self.command.shape != (3,) or not np.isfinite(self.command).all():
+            raise ValueError(f"command must be three finite numbers, got {command!r}")
+        pybullet = backend == "pybullet"
+        if task == "trot":
+            self.mpc_config, self.gait_params = (EXP_TROT_WALK if pybullet else SIM_TROT_WALK), WALKING_TROT
+        else:
+            self.mpc_config, self.gait_params = (EXP_POSE if pybullet else SIM_POSE), STAND
+        mpc_period = 1.0 / self.mpc_config.rate_hz
+        ticks = decision_period_s / mpc_period
+        if round(ticks) < 1 or abs(ticks - round(ticks)) > 1e-6:
+            raise ValueError(f"decision_period_s must be a multiple of the MPC period {mpc_period} s")
+        self.decision_period_s = float(decision_period_s)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
+        self.observation_space = spaces.Box(-_OBSERVATION_BOUNDS, _OBSERVATION_BOUNDS, dtype=np.float32)
+        self.timing_in_info = bool(timing_in_info)
+        self.last_mpc_solve_ms = 0.0
+        self._sim = None
+        self._viewer = None
+
+    # --- episode ---------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Stand the robot at rest (a few millimetres of seeded height noise) and start the task."""
+        super().reset(seed=seed)
+        height = PANTHER.nominal_height_m + float(self.np_random.uniform(-0.005, 0.005))
+        self._t = 0.0
+        self._next_tick_s = 0.0
+        self._last_action = np.zeros(ACTION_SIZE)
+        self._gait = GaitSchedule(self.gait_params, 0.0)
+        self._timing = (self.gait_params.stance_s, self.gait_params.swing_s)
+        if self.task == "trot":
+            self._ramp = VelocityRampReference(PANTHER, PlanarCommand(*self.command), accel_mps2=0.5)
+            base = RampReference(self._ramp)
+        else:
+            dz, pitch, yaw = self.command
+            self._pose = so3.rot_z(yaw) @ so3.rot_y(pitch)
+            base = PoseReference([0.0, 0.0, PANTHER.nominal_height_m + dz], self._pose, PANTHER)
+        self._reference = OffsetReference(base)
+        self._controller = LocomotionController(
+            RFMPC(self.mpc_config), self._gait, self._reference, PANTHER, FOOTHOLD_GAIN
+        )
+        if self.backend == "pybullet":
+            if self._sim is None:
+                from envs.pybullet_sim import PyBulletPanther
+
+                self._sim = PyBulletPanther(physics_dt_s=PHYSICS_DT_S, render=self._gui())
+            measurement = self._sim.reset(height_m=height)
+            self._body, self._q, self._dq = measurement.body, measurement.q, measurement.dq
+        else:
+            body = BodyState(np.array([0.0, 0.0, height]), np.zeros(3), np.eye(3), np.zeros(3))
+            self._sim = SRBSimulator(PANTHER, body, PANTHER.nominal_feet_world(), PHYSICS_DT_S)
+            self._body = self._sim.state
+            self._q = self._joint_angles_from_feet(self._sim.state, self._sim.feet)
+            self._dq = np.zeros(12)
+        return self._observation(), {"t": 0.0}
+
+    def step(self, action):
+        """Apply one action for ``decision_period_s``; returns (obs, reward, terminated, truncated, info)."""
+        action = np.asarray(action, dtype=float)
+        if action.shape != (ACTION_SIZE,):
+            raise ShapeError(f"action must have shape ({ACTION_SIZE},), got {action.shape}")
+        if not np.isfinite(action).all():
+            raise ShapeError(f"action must be finite, got {action}")
+        action = np.clip(action, -1.0, 1.0)
+        self._apply(action)
+        solve_ms, failures, statuses = [], 0, set()
+        steps = round(self.decision_period_s / PHYSICS_DT_S)
+        for step in range(steps):
+            ticked = self._physics_step(measure_joints=step >= steps - 2)
+            if ticked is not None:
+                solve_ms.append(1e3 * ticked.total_time_s)
+                failures += int(not ticked.ok)
+                statuses.add(ticked.status.value)
+        self._last_action = action
+        terms = self._reward_terms(failures)
+        reward = float(sum(terms.values()))
+        terminated = self._fallen()
+        self.last_mpc_solve_ms = float(np.mean(solve_ms)) if solve_ms else 0.0
+        info = {"t": self._t, "reward_terms": terms, "qp_status": sorted(statuses), "qp_failures": failures}
+        if self.timing_in_info:
+            info["mpc_solve_ms"] = self.last_mpc_solve_ms
+        return self._observation(), reward, terminated, False, info
+
+    def close(self) -> None:
+        """Release the physics clients."""
+        for client_owner in (self._sim if self.backend == "pybullet" else None, self._viewer):
+            if client_owner is not None:
+                client_owner.close()
+        self._sim = self._viewer = None
+
+    # --- action -----------------------------------------------------------------------------------
+    def _apply(self, action: np.ndarray) -> None:
+        base = self.gait_params
+        if not base.always_stance:
+            timing = (
+                base.stance_s * (1.0 + DURATION_RANGE * action[0]),
+                base.swing_s * (1.0 + DURATION_RANGE * action[1]),
+            )
+            shift = PHASE_RANGE * action[2:6]
+            if timing != self._timing or shift.any():
+                params = GaitParams(base.name, timing[0], timing[1], base.offsets)
+                self._gait = self._gait.retimed(params, self._t, shift if shift.any() else None)
+                self._controller.gait = self._gait
+                self._timing = timing
+        offsets = np.zeros((4, 3))
+        offsets[:, :2] = FOOTHOLD_RANGE_M * action[6:14].reshape(4, 2)
+        self._controller.foothold_offsets_world = offsets
+        if self.task == "trot":
+            vx, vy, yaw_rate = self.command
+            self._ramp.command = PlanarCommand(vx + VELOCITY_RANGE_MPS * action[14], vy, yaw_rate)
+        self._reference.height_m = HEIGHT_RANGE_M * action[15]
+        self._reference.pitch_rad = PITCH_RANGE_RAD * action[16]
+
+    # --- simulation -------------------------------------------------------------------------------
+    def _physics_step(self, measure_joints: bool):
+        """One physics step; returns the MPC result if the MPC ticked.
+
+        The SRB backend derives joint angles (inverse kinematics) only when ``measure_joints``: the
+        last two steps of a decision, enough for the observed angles and rates.
+        """
+        controller, t = self._controller, self._t
+        before = controller.last_command
+        if self.backend == "pybullet":
+            torques = controller.joint_torques(t, self._body, self._q, self._dq)
+            self._sim.step(torques)
+            m = self._sim.measure()
+            self._body, self._q, self._dq = m.body, m.q, m.dq
+        else:
+            sim = self._sim
+            if t >= self._next_tick_s - 1e-9:  # the MPC tick
+                controller.update(t, sim.state, sim.feet)
+                self._next_tick_s += 1.0 / self.mpc_config.rate_hz
+            command = controller.last_command
+            sim.step(command.mpc.forces_world, controller.in_stance(t), command.swing_feet_world)
+            self._body = sim.state
+            if measure_joints:
+                q = self._joint_angles_from_feet(sim.state, sim.feet)
+                self._dq, self._q = (q - self._q) / PHYSICS_DT_S, q
+        self._t = t + PHYSICS_DT_S
+        after = controller.last_command
+        return after.mpc if after is not before else None
+
+    @staticmethod
+    def _joint_angles_from_feet(body: BodyState, feet_world: np.ndarray) -> np.ndarray:
+        """(12,) joint angles that put the feet (contact points) where the SRB plant has them."""
+        centres = feet_world + np.array([0.0, 0.0, PANTHER.foot_radius_m])
+        relative = (centres - body.p_com_world) @ body.R_world_from_body - PANTHER.hip_positions_body
+        return np.concatenate([inverse_kinematics(leg, relative[leg], PANTHER) for leg in range(4)])
+
+    # --- observation, reward, termination ---------------------------------------------------------
+    def _observation(self) -> np.ndarray:
+        body = self._body
+        phase = 2.0 * np.pi * self._gait.phase(self._t)
+        parts = (
+            body.R_world_from_body.reshape(-1), body.omega_body, body.R_world_from_body.T @ body.v_com_world,
+            body.p_com_world[2:3], self._q, self._dq, np.sin(phase), np.cos(phase), self.command,
+            self._last_action,
+        )  # fmt: skip
+        observation = np.nan_to_num(np.concatenate(parts).astype(np.float32), nan=0.0)
+        return np.clip(observation, -_OBSERVATION_BOUNDS, _OBSERVATION_BOUNDS)
+
+    def _reward_terms(self, qp_failures: int) -> dict[str, float]:
+        body = self._body
+        rotation = body.R_world_from_body
+        omega_world = rotation @ body.omega_body
+        if self.task == "trot":
+            yaw = np.arctan2(rotation[1, 0], rotation[0, 0])
+            command_world = so3.rot_z(yaw)[:2, :2] @ self.command[:2]
+            tracking = float(np.exp(-np.sum((body.v_com_world[:2] - command_world) ** 2) / 0.25**2))
+            yaw_rate_command, height_target = self.command[2], PANTHER.nominal_height_m
+        else:
+            error = so3.log(self._pose.T @ rotation)
+            tracking = float(np.exp(-(error @ error) / 0.1**2))
+            yaw_rate_command, height_target = 0.0, PANTHER.nominal_height_m + self.command[0]
+        return {
+            "tracking": tracking,
+            "yaw_rate": 0.5 * float(np.exp(-((omega_world[2] - yaw_rate_command) ** 2) / 0.5**2)),
+            "tilt": -2.0 * float(1.0 - rotation[2, 2]) if self.task == "trot" else 0.0,
+            "height": -20.0 * float((body.p_com_world[2] - height_target) ** 2),
+            "alive": 0.2,
+            "qp_failure": -1.0 * qp_failures,
+        }
+
+    def _fallen(self) -> bool:
+        body = self._body
+        if not body.is_finite():
+            return True
+        return bool(body.p_com_world[2] < 0.1 or body.R_world_from_body[2, 2] < np.cos(1.0))
+
+    # --- rendering --------------------------------------------------------------------------------
+    def _gui(self) -> bool:
+        """Open PyBullet's GUI: "human" mode with a display (without one, PyBullet would exit the process)."""
+        return self.render_mode == "human" and bool(os.environ.get("DISPLAY"))
+
+    def render(self):
+        """An RGB frame (240, 320, 3) uint8 for "rgb_array"; "human" draws in the PyBullet GUI.
+
+        Human mode needs a display (``DISPLAY`` set); headless it draws nothing.
+        """
+        if self.render_mode is None:
+            return None
+        if self.render_mode == "human":
+            if self.backend == "srb" and self._gui():
+                self._srb_viewer(gui=True).show(self._body, self._q)
+            return None
+        if self.backend == "pybullet":
+            viewer = self._sim
+        else:
+            viewer = self._srb_viewer(gui=False)
+            viewer.show(self._body, self._q)
+        return viewer.camera_image(self._body.p_com_world)
+
+    def _srb_viewer(self, gui: bool):
+        """A PyBullet scene that only displays the SRB backend's robot (posed from its state)."""
+        from envs.pybullet_sim import PyBulletPanther
+
+        if self._viewer is None:
+            self._viewer = PyBulletPanther(physics_dt_s=PHYSICS_DT_S, render=gui)
+        return self._viewer
