@@ -77,6 +77,9 @@ class PyBulletPanther:
         client = self.client
         client.setGravity(0.0, 0.0, -9.81)
         client.setTimeStep(self.physics_dt_s)
+        # Same inputs, same trajectory: without this the contact pairs' order (and the last bits of
+        # the result) depend on memory layout, and two same-seed rollouts drift apart at 1e-9.
+        client.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
         self.ground = client.createMultiBody(0, client.createCollisionShape(pybullet.GEOM_PLANE))
         client.changeDynamics(self.ground, -1, lateralFriction=friction)
         self.body_id = client.loadURDF(
