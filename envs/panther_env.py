@@ -1,7 +1,8 @@
 """Gymnasium environments of Panther with RF-MPC as the low-level stabiliser.
 
-``Panther/Trot-v0`` and ``Panther/Pose-v0``, each with ``backend="pybullet"`` (full multibody,
-default) or ``backend="srb"`` (the nonlinear single-rigid-body plant of the paper, for fast training).
+``Panther/Trot-v0``, ``Panther/Bound-v0`` and ``Panther/Pose-v0``, each with ``backend="pybullet"``
+(full multibody, default) or ``backend="srb"`` (the nonlinear single-rigid-body plant of the paper,
+for fast training).
 
 **The loop.** Every ``decision_period_s`` (0.04 s) the agent's action sets the gait timing, foothold
 residuals and body-reference offsets below; in between, the :class:`rfmpc.locomotion.LocomotionController`
@@ -42,11 +43,18 @@ from gymnasium import spaces
 
 from envs.srb_sim import SRBSimulator
 from rfmpc import so3
-from rfmpc.config import EXP_POSE, EXP_TROT_WALK, SIM_POSE, SIM_TROT_WALK
+from rfmpc.bound_reference import BoundingPlan
+from rfmpc.config import EXP_POSE, EXP_TROT_WALK, SIM_BOUND, SIM_POSE, SIM_TROT_WALK
 from rfmpc.errors import ShapeError
 from rfmpc.gait import STAND, WALKING_TROT, GaitParams, GaitSchedule
 from rfmpc.leg import inverse_kinematics
-from rfmpc.locomotion import LocomotionController, OffsetReference, PoseReference, RampReference
+from rfmpc.locomotion import (
+    BoundingReference,
+    LocomotionController,
+    OffsetReference,
+    PoseReference,
+    RampReference,
+)
 from rfmpc.mpc import RFMPC
 from rfmpc.reference import PlanarCommand, VelocityRampReference
 from rfmpc.robot import PANTHER
@@ -72,7 +80,9 @@ _OBSERVATION_BOUNDS = np.concatenate(
         np.full(ACTION_SIZE, 1.0),  # last action
     ]
 ).astype(np.float32)
-TASKS = ("trot", "pose")
+TASKS = ("trot", "bound", "pose")
+BOUND_TIMING = GaitParams("bound", stance_s=0.1, swing_s=0.16, offsets=(0.0, 0.0, 0.5, 0.5))
+"""Table II Sim. Bound timing (front pair, then hind pair, flights of 30 ms)."""
 BACKENDS = ("pybullet", "srb")
 
 
@@ -109,13 +119,15 @@ class PantherEnv(gymnasium.Env):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {render_mode!r}")
         self.task, self.backend, self.render_mode = task, backend, render_mode
-        default = (0.5, 0.0, 0.0) if task == "trot" else (0.0, 0.0, 0.0)
+        default = {"trot": (0.5, 0.0, 0.0), "bound": (1.0, 0.0, 0.0), "pose": (0.0, 0.0, 0.0)}[task]
         self.command = np.asarray(default if command is None else command, dtype=float)
         if self.command.shape != (3,) or not np.isfinite(self.command).all():
             raise ValueError(f"command must be three finite numbers, got {command!r}")
         pybullet = backend == "pybullet"
         if task == "trot":
             self.mpc_config, self.gait_params = (EXP_TROT_WALK if pybullet else SIM_TROT_WALK), WALKING_TROT
+        elif task == "bound":  # the Sim. Bound gains on both backends (Exp. Bound's fell in PyBullet)
+            self.mpc_config, self.gait_params = SIM_BOUND, BOUND_TIMING
         else:
             self.mpc_config, self.gait_params = (EXP_POSE if pybullet else SIM_POSE), STAND
         mpc_period = 1.0 / self.mpc_config.rate_hz
@@ -143,6 +155,10 @@ class PantherEnv(gymnasium.Env):
         if self.task == "trot":
             self._ramp = VelocityRampReference(PANTHER, PlanarCommand(*self.command), accel_mps2=0.5)
             base = RampReference(self._ramp)
+        elif self.task == "bound":
+            plan = BoundingPlan.from_timing(BOUND_TIMING.stance_s, BOUND_TIMING.swing_s, PANTHER)
+            base = BoundingReference(plan, PANTHER, PlanarCommand(*self.command), accel_mps2=1.0)
+            self._ramp = base.ramp
         else:
             dz, pitch, yaw = self.command
             self._pose = so3.rot_z(yaw) @ so3.rot_y(pitch)
@@ -217,7 +233,7 @@ class PantherEnv(gymnasium.Env):
         offsets = np.zeros((4, 3))
         offsets[:, :2] = FOOTHOLD_RANGE_M * action[6:14].reshape(4, 2)
         self._controller.foothold_offsets_world = offsets
-        if self.task == "trot":
+        if self.task in ("trot", "bound"):
             vx, vy, yaw_rate = self.command
             self._ramp.command = PlanarCommand(vx + VELOCITY_RANGE_MPS * action[14], vy, yaw_rate)
         self._reference.height_m = HEIGHT_RANGE_M * action[15]
@@ -275,7 +291,7 @@ class PantherEnv(gymnasium.Env):
         body = self._body
         rotation = body.R_world_from_body
         omega_world = rotation @ body.omega_body
-        if self.task == "trot":
+        if self.task in ("trot", "bound"):
             yaw = np.arctan2(rotation[1, 0], rotation[0, 0])
             command_world = so3.rot_z(yaw)[:2, :2] @ self.command[:2]
             tracking = float(np.exp(-np.sum((body.v_com_world[:2] - command_world) ** 2) / 0.25**2))
@@ -287,7 +303,7 @@ class PantherEnv(gymnasium.Env):
         return {
             "tracking": tracking,
             "yaw_rate": 0.5 * float(np.exp(-((omega_world[2] - yaw_rate_command) ** 2) / 0.5**2)),
-            "tilt": -2.0 * float(1.0 - rotation[2, 2]) if self.task == "trot" else 0.0,
+            "tilt": -2.0 * float(1.0 - rotation[2, 2]) if self.task != "pose" else 0.0,
             "height": -20.0 * float((body.p_com_world[2] - height_target) ** 2),
             "alive": 0.2,
             "qp_failure": -1.0 * qp_failures,

@@ -96,6 +96,10 @@ class PyBulletPanther:
         self.joint_ids = [names[name] for name in JOINT_NAMES]
         self.foot_ids = [names[f"{leg}_foot_fixed"] for leg in LEG_NAMES]
         self.t = 0.0
+        # reset() snapshots the world the first time (after the caller added any scenery) and
+        # restores it later, so contact caches and the physics solver's warm start from an earlier
+        # episode cannot leak into the next one.
+        self._fresh_world: int | None = None
 
     def close(self) -> None:
         """Disconnect the physics client."""
@@ -119,6 +123,10 @@ class PyBulletPanther:
         """Stand at rest, base ``height_m`` above the foot contact points, feet at ``ground_z_m``."""
         height = self.robot.nominal_height_m if height_m is None else height_m
         client = self.client
+        if self._fresh_world is None:
+            self._fresh_world = client.saveState()
+        else:
+            client.restoreState(stateId=self._fresh_world)
         client.resetBasePositionAndOrientation(
             self.body_id, [p_xy[0], p_xy[1], ground_z_m + height + self.foot_radius_m], [0.0, 0.0, 0.0, 1.0]
         )
