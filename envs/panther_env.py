@@ -58,6 +58,7 @@ from rfmpc.locomotion import (
 from rfmpc.mpc import RFMPC
 from rfmpc.reference import PlanarCommand, VelocityRampReference
 from rfmpc.robot import PANTHER
+from rfmpc.solvers import make_solver
 from rfmpc.srb import BodyState
 
 ACTION_SIZE = 17
@@ -99,6 +100,9 @@ class PantherEnv(gymnasium.Env):
         timing_in_info: put the wall-clock MPC solve time in ``info["mpc_solve_ms"]`` (default).
             Gymnasium's ``check_env`` compares the info of two identical steps, which wall-clock
             times can never pass; with False the time is only in :attr:`last_mpc_solve_ms`.
+        qp_solver: the MPC's QP solver (:func:`rfmpc.solvers.make_solver`). The default, quadprog,
+            is exact and bit-reproducible, so same-seed episodes are identical; proxsuite's last
+            bits vary between solver instances (see :class:`rfmpc.solvers.QuadprogSolver`).
     """
 
     metadata = {"render_modes": ("rgb_array", "human"), "render_fps": 25}  # noqa: RUF012 - gymnasium's name
@@ -111,6 +115,7 @@ class PantherEnv(gymnasium.Env):
         decision_period_s: float = 0.04,
         render_mode: str | None = None,
         timing_in_info: bool = True,
+        qp_solver: str = "quadprog",
     ) -> None:
         if task not in TASKS or backend not in BACKENDS:
             raise ValueError(
@@ -138,6 +143,8 @@ class PantherEnv(gymnasium.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
         self.observation_space = spaces.Box(-_OBSERVATION_BOUNDS, _OBSERVATION_BOUNDS, dtype=np.float32)
         self.timing_in_info = bool(timing_in_info)
+        self.qp_solver = qp_solver
+        make_solver(qp_solver)  # an unknown name fails here, not at the first reset
         self.last_mpc_solve_ms = 0.0
         self._sim = None
         self._viewer = None
@@ -165,7 +172,7 @@ class PantherEnv(gymnasium.Env):
             base = PoseReference([0.0, 0.0, PANTHER.nominal_height_m + dz], self._pose, PANTHER)
         self._reference = OffsetReference(base)
         self._controller = LocomotionController(
-            RFMPC(self.mpc_config), self._gait, self._reference, PANTHER, FOOTHOLD_GAIN
+            RFMPC(self.mpc_config, solver=self.qp_solver), self._gait, self._reference, PANTHER, FOOTHOLD_GAIN
         )
         if self.backend == "pybullet":
             if self._sim is None:

@@ -50,7 +50,11 @@ class RockingPlatform:
         self.sim = sim
         self.motion = motion
         self.top_height_m = float(top_height_m)
-        client = sim.client
+        sim.add_scenery(self._build)
+
+    def _build(self) -> None:
+        """Create the board in the robot's client (again after each world rebuild)."""
+        client = self.sim.client
         board = client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=self.HALF_EXTENTS)
         visual = client.createVisualShape(
             pybullet.GEOM_BOX, halfExtents=self.HALF_EXTENTS, rgbaColor=[0.6, 0.5, 0.4, 1]
@@ -70,7 +74,7 @@ class RockingPlatform:
             linkJointTypes=[pybullet.JOINT_REVOLUTE, pybullet.JOINT_REVOLUTE],
             linkJointAxis=[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
         )
-        client.changeDynamics(self.body_id, 1, lateralFriction=sim.ground_friction)
+        client.changeDynamics(self.body_id, 1, lateralFriction=self.sim.ground_friction)
 
     def drive(self, t_s: float) -> None:
         """Servo the two pivot joints to the motion's angles at ``t_s``."""

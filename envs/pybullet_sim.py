@@ -7,6 +7,7 @@ exist only here, in :func:`rotation_from_quaternion` (PyBullet's x, y, z, w orde
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,20 +74,39 @@ class PyBulletPanther:
         self.physics_dt_s = float(physics_dt_s)
         self.foot_radius_m = robot.foot_radius_m
         self.ground_friction = float(friction)
+        self.fixed_base = bool(fixed_base)
         self.client = bullet_client.BulletClient(connection_mode=pybullet.GUI if render else pybullet.DIRECT)
+        self._scenery: list[Callable[[], None]] = []
+        self._build_world()
+        self._built_fresh = True
+        self.t = 0.0
+
+    def add_scenery(self, build: Callable[[], None]) -> None:
+        """Register a function that adds bodies to :attr:`client`, and run it now.
+
+        Every :meth:`reset` after the first rebuilds the whole world (``resetSimulation``) and runs
+        these again: PyBullet's ``restoreState`` left contact and solver caches behind, and two
+        same-seed episodes in one client differed by 1e-7 m after four steps.
+        """
+        self._scenery.append(build)
+        build()
+
+    def _build_world(self) -> None:
+        """Gravity, time step, ground and robot in an empty world."""
         client = self.client
+        client.resetSimulation()
         client.setGravity(0.0, 0.0, -9.81)
         client.setTimeStep(self.physics_dt_s)
         # Same inputs, same trajectory: without this the contact pairs' order (and the last bits of
         # the result) depend on memory layout, and two same-seed rollouts drift apart at 1e-9.
         client.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
         self.ground = client.createMultiBody(0, client.createCollisionShape(pybullet.GEOM_PLANE))
-        client.changeDynamics(self.ground, -1, lateralFriction=friction)
+        client.changeDynamics(self.ground, -1, lateralFriction=self.ground_friction)
         self.body_id = client.loadURDF(
             str(URDF_PATH),
             [0.0, 0.0, 1.0],
             [0.0, 0.0, 0.0, 1.0],
-            useFixedBase=fixed_base,
+            useFixedBase=self.fixed_base,
             flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
         )
         names = {
@@ -95,11 +115,8 @@ class PyBulletPanther:
         }
         self.joint_ids = [names[name] for name in JOINT_NAMES]
         self.foot_ids = [names[f"{leg}_foot_fixed"] for leg in LEG_NAMES]
-        self.t = 0.0
-        # reset() snapshots the world the first time (after the caller added any scenery) and
-        # restores it later, so contact caches and the physics solver's warm start from an earlier
-        # episode cannot leak into the next one.
-        self._fresh_world: int | None = None
+        for build in self._scenery:
+            build()
 
     def close(self) -> None:
         """Disconnect the physics client."""
@@ -123,10 +140,9 @@ class PyBulletPanther:
         """Stand at rest, base ``height_m`` above the foot contact points, feet at ``ground_z_m``."""
         height = self.robot.nominal_height_m if height_m is None else height_m
         client = self.client
-        if self._fresh_world is None:
-            self._fresh_world = client.saveState()
-        else:
-            client.restoreState(stateId=self._fresh_world)
+        if not self._built_fresh:
+            self._build_world()
+        self._built_fresh = False
         client.resetBasePositionAndOrientation(
             self.body_id, [p_xy[0], p_xy[1], ground_z_m + height + self.foot_radius_m], [0.0, 0.0, 0.0, 1.0]
         )

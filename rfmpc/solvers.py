@@ -1,6 +1,6 @@
-"""QP backends for the condensed MPC problem: a persistent proxsuite solver, or any qpsolvers solver.
+"""QP backends for the condensed MPC problem: persistent proxsuite, direct quadprog, or any qpsolvers solver.
 
-Both take a :class:`rfmpc.qp.CondensedQP` and return a :class:`SolverOutput`; neither raises for
+All take a :class:`rfmpc.qp.CondensedQP` and return a :class:`SolverOutput`; neither raises for
 an infeasible or failed problem. The status says what happened and ``x`` is finite or ``None``.
 """
 
@@ -14,6 +14,7 @@ from enum import StrEnum
 import numpy as np
 import proxsuite
 import qpsolvers
+import quadprog
 import scipy.sparse as sp
 
 from rfmpc.errors import ConfigError
@@ -180,11 +181,51 @@ class QpsolversSolver:
         return SolverOutput(np.asarray(x, dtype=float), QPStatus.SOLVED, -1, time.perf_counter() - start)
 
 
-QPSolver = ProxsuiteSolver | QpsolversSolver
+class QuadprogSolver:
+    """The Goldfarb-Idnani dual active-set method of ``quadprog``, called directly: exact, bit-reproducible.
+
+    It finds the exact optimum of the strictly convex QP (the force weight alpha I makes H positive
+    definite) in a finite number of active-set steps, and its Fortran kernels give the same bits
+    for the same data wherever the arrays lie in memory. proxsuite 0.8 does not: identical problems
+    given to freshly built solvers came back up to 1.5e-13 N apart (presumably its vectorised Eigen
+    reductions follow the alignment of its workspace), which is enough to make two same-seed
+    contact-rich simulations drift apart. The environments therefore use this solver. Every solve is
+    cold (no warm start exists); on the condensed N = 6 trot QPs of ``rfmpc.bench`` it measured a p50
+    of 66 us against proxsuite's 159 us warm-started (2-core VM, one run). Zero-width bounds, which
+    break active-set methods, never occur: swing legs are eliminated from the QP.
+    """
+
+    name = "quadprog"
+
+    def solve(self, qp: CondensedQP) -> SolverOutput:
+        """Solve ``qp``; inconsistent constraints give :attr:`QPStatus.INFEASIBLE`, never an exception."""
+        start = time.perf_counter()
+        if qp.H.shape[0] == 0:
+            return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
+        has_upper = qp.u < INFINITE_BOUND
+        has_lower = qp.l > -INFINITE_BOUND
+        # quadprog: min 1/2 x^T G x - a^T x  s.t.  C^T x >= b.
+        constraints = np.vstack([-qp.C[has_upper], qp.C[has_lower]])
+        bounds = np.concatenate([-qp.u[has_upper], qp.l[has_lower]])
+        try:
+            x, _, _, iterations, _, _ = quadprog.solve_qp(qp.H, -qp.g, constraints.T, bounds, 0)
+        except ValueError as error:
+            status = QPStatus.INFEASIBLE if "inconsistent" in str(error) else QPStatus.FAILED
+            return SolverOutput(None, status, -1, time.perf_counter() - start)
+        if not np.isfinite(x).all():
+            return SolverOutput(None, QPStatus.FAILED, int(iterations[0]), time.perf_counter() - start)
+        return SolverOutput(x, QPStatus.SOLVED, int(iterations[0]), time.perf_counter() - start)
+
+
+QPSolver = ProxsuiteSolver | QuadprogSolver | QpsolversSolver
 
 
 def make_solver(name: str = "proxsuite", **options: float) -> QPSolver:
-    """ "proxsuite" (default, persistent) or any qpsolvers solver name."""
+    """ "proxsuite" (default, persistent), "quadprog" (direct, exact, deterministic) or any qpsolvers name."""
     if name == "proxsuite":
         return ProxsuiteSolver(**options)
+    if name == "quadprog":
+        if options:
+            raise ConfigError(f"QuadprogSolver takes no options, got {sorted(options)}")
+        return QuadprogSolver()
     return QpsolversSolver(name, **options)

@@ -16,49 +16,41 @@ BACKENDS = ("pybullet", "srb")
 
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_gymnasium_api_checks_pass_without_warnings(env_id, backend):
-    """Every check of gymnasium's ``check_env`` except ``check_step_determinism``.
-
-    Step determinism does not hold yet: proxsuite 0.8 returns solutions whose last bits differ from
-    run to run for identical data (measured: 4e-12 to 2e-11 N, also from freshly built solvers),
-    and contact-rich PyBullet rollouts amplify that. Reported on issue 4; not claimed.
-    """
+def test_gymnasium_check_env_passes_without_warnings(env_id, backend):
+    """All of gymnasium's ``check_env``, step determinism and render checks included; warnings fail."""
     env = gymnasium.make(env_id, backend=backend, render_mode="rgb_array", timing_in_info=False).unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env_checker.check_action_space(env.action_space)
-        env_checker.check_observation_space(env.observation_space)
-        env_checker.check_seed_deprecation(env)
-        env_checker.check_reset_return_info_deprecation(env)
-        env_checker.check_reset_return_type(env)
-        env_checker.check_reset_options(env)
-        env_checker.check_reset_seed_determinism(env)
-        env_checker.env_reset_passive_checker(env)
-        env_checker.env_step_passive_checker(env, env.action_space.sample())
-        env_checker.check_space_limit(env.observation_space, "observation")
-        env_checker.check_space_limit(env.action_space, "action")
-        env_checker.env_render_passive_checker(env)
+        env_checker.check_env(env, skip_render_check=False)
     env.close()
 
 
-def test_same_seed_same_rollout_on_the_srb_backend_and_reward_terms_sum():
-    def rollout(seed):
-        env = gymnasium.make("Panther/Trot-v0", backend="srb")
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_same_seed_gives_an_identical_rollout_and_reward_terms_sum(backend):
+    def rollout(env, seed):
         obs, _ = env.reset(seed=seed)
         rng = np.random.default_rng(7)
-        trace = [obs]
-        for _ in range(10):
-            obs, reward, _, _, info = env.step(rng.uniform(-0.3, 0.3, 17).astype(np.float32))
+        trace, rewards = [obs], []
+        for _ in range(25):  # 1 s of trot under random actions
+            obs, reward, _, _, info = env.step(rng.uniform(-0.5, 0.5, 17).astype(np.float32))
             assert reward == pytest.approx(sum(info["reward_terms"].values()))
             assert info["qp_status"] == ["solved"] and info["mpc_solve_ms"] > 0.0
             trace.append(obs)
-        env.close()
-        return np.array(trace)
+            rewards.append(reward)
+        return np.array(trace), rewards
 
-    a, b = rollout(3), rollout(3)
-    assert a.dtype == np.float32 and np.isfinite(a).all()
-    # to float32 precision (the solver's last-bit differences, see above, stay below it here)
-    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    env = gymnasium.make("Panther/Trot-v0", backend=backend)
+    first, first_rewards = rollout(env, 3)
+    again, again_rewards = rollout(env, 3)  # same env, reset with the same seed
+    other = gymnasium.make("Panther/Trot-v0", backend=backend)
+    fresh, fresh_rewards = rollout(other, 3)  # a new env
+    different, _ = rollout(other, 4)
+    assert first.dtype == np.float32 and np.isfinite(first).all()
+    assert np.array_equal(first, again) and first_rewards == again_rewards
+    assert np.array_equal(first, fresh) and first_rewards == fresh_rewards
+    assert not np.array_equal(first, different)
+    env.close()
+    other.close()
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -155,7 +155,7 @@ def test_schemes_coincide_when_the_state_is_on_the_reference():
 def test_infeasible_problem_reports_failure_keeps_u_op_and_returns_finite_forces():
     # A minimum normal force above the maximum (3 u_d,z = 40.5 N on four legs) cannot be met.
     config = replace(SIM_POSE, fz_min_N=50.0)
-    for solver in ("proxsuite", "clarabel"):
+    for solver in ("proxsuite", "quadprog", "clarabel"):
         mpc = RFMPC(config, solver=solver)
         u_op_before = mpc.u_op
         reference = pose_reference([0.0, 0.0, 0.2], np.eye(3), all_stance(config), PANTHER)
