@@ -36,11 +36,13 @@ and -1 per failed QP. An episode terminates when the body falls (CoM below 0.1 m
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from envs.disturbance import Push
 from envs.srb_sim import SRBSimulator
 from rfmpc import so3
 from rfmpc.bound_reference import BoundingPlan
@@ -59,7 +61,7 @@ from rfmpc.mpc import RFMPC
 from rfmpc.reference import PlanarCommand, VelocityRampReference
 from rfmpc.robot import PANTHER
 from rfmpc.solvers import make_solver
-from rfmpc.srb import BodyState
+from rfmpc.srb import BodyState, ExternalWrench
 
 ACTION_SIZE = 17
 OBSERVATION_SIZE = 68
@@ -103,6 +105,10 @@ class PantherEnv(gymnasium.Env):
         qp_solver: the MPC's QP solver (:func:`rfmpc.solvers.make_solver`). The default, quadprog,
             is exact and bit-reproducible, so same-seed episodes are identical; proxsuite's last
             bits vary between solver instances (see :class:`rfmpc.solvers.QuadprogSolver`).
+        friction: ground friction coefficient (the MPC keeps its own mu of Table II).
+        mass_scale: factor on the simulated robot's mass and inertia; the controller keeps the
+            nominal model (a model-mismatch test).
+        push: a timed force on the body (:class:`envs.disturbance.Push`), in episode time.
     """
 
     metadata = {"render_modes": ("rgb_array", "human"), "render_fps": 25}  # noqa: RUF012 - gymnasium's name
@@ -116,6 +122,9 @@ class PantherEnv(gymnasium.Env):
         render_mode: str | None = None,
         timing_in_info: bool = True,
         qp_solver: str = "quadprog",
+        friction: float = 1.0,
+        mass_scale: float = 1.0,
+        push: Push | None = None,
     ) -> None:
         if task not in TASKS or backend not in BACKENDS:
             raise ValueError(
@@ -144,6 +153,18 @@ class PantherEnv(gymnasium.Env):
         self.observation_space = spaces.Box(-_OBSERVATION_BOUNDS, _OBSERVATION_BOUNDS, dtype=np.float32)
         self.timing_in_info = bool(timing_in_info)
         self.qp_solver = qp_solver
+        if not (
+            np.isfinite(friction) and friction > 0.0 and np.isfinite(mass_scale) and 0.0 < mass_scale <= 3.0
+        ):
+            raise ValueError(f"friction must be > 0 and mass_scale in (0, 3], got {friction}, {mass_scale}")
+        if push is not None and not isinstance(push, Push):
+            raise ValueError(f"push must be an envs.disturbance.Push, got {push!r}")
+        self.friction, self.mass_scale, self.push = float(friction), float(mass_scale), push
+        self._plant_robot = replace(
+            PANTHER,
+            mass_kg=PANTHER.mass_kg * self.mass_scale,
+            inertia_body=tuple(self.mass_scale * i for i in PANTHER.inertia_body),
+        )
         make_solver(qp_solver)  # an unknown name fails here, not at the first reset
         self.last_mpc_solve_ms = 0.0
         self._sim = None
@@ -178,12 +199,17 @@ class PantherEnv(gymnasium.Env):
             if self._sim is None:
                 from envs.pybullet_sim import PyBulletPanther
 
-                self._sim = PyBulletPanther(physics_dt_s=PHYSICS_DT_S, render=self._gui())
+                self._sim = PyBulletPanther(
+                    physics_dt_s=PHYSICS_DT_S, friction=self.friction, render=self._gui(),
+                    mass_scale=self.mass_scale,
+                )  # fmt: skip
             measurement = self._sim.reset(height_m=height)
             self._body, self._q, self._dq = measurement.body, measurement.q, measurement.dq
         else:
             body = BodyState(np.array([0.0, 0.0, height]), np.zeros(3), np.eye(3), np.zeros(3))
-            self._sim = SRBSimulator(PANTHER, body, PANTHER.nominal_feet_world(), PHYSICS_DT_S)
+            self._sim = SRBSimulator(
+                self._plant_robot, body, PANTHER.nominal_feet_world(), PHYSICS_DT_S, friction=self.friction
+            )
             self._body = self._sim.state
             self._q = self._joint_angles_from_feet(self._sim.state, self._sim.feet)
             self._dq = np.zeros(12)
@@ -255,9 +281,10 @@ class PantherEnv(gymnasium.Env):
         """
         controller, t = self._controller, self._t
         before = controller.last_command
+        push = None if self.push is None else self.push.force_at(t)
         if self.backend == "pybullet":
             torques = controller.joint_torques(t, self._body, self._q, self._dq)
-            self._sim.step(torques)
+            self._sim.step(torques, push)
             m = self._sim.measure()
             self._body, self._q, self._dq = m.body, m.q, m.dq
         else:
@@ -266,7 +293,8 @@ class PantherEnv(gymnasium.Env):
                 controller.update(t, sim.state, sim.feet)
                 self._next_tick_s += 1.0 / self.mpc_config.rate_hz
             command = controller.last_command
-            sim.step(command.mpc.forces_world, controller.in_stance(t), command.swing_feet_world)
+            external = None if push is None else ExternalWrench(push, np.zeros(3))
+            sim.step(command.mpc.forces_world, controller.in_stance(t), command.swing_feet_world, external)
             self._body = sim.state
             if measure_joints:
                 q = self._joint_angles_from_feet(sim.state, sim.feet)

@@ -15,6 +15,7 @@ import pybullet
 from pybullet_utils import bullet_client
 
 from envs.panther_urdf import JOINT_NAMES, URDF_PATH
+from rfmpc.errors import ConfigError
 from rfmpc.leg import SIDE, inverse_kinematics
 from rfmpc.robot import LEG_NAMES, PANTHER, RobotParams
 from rfmpc.srb import BodyState
@@ -60,6 +61,8 @@ class PyBulletPanther:
         friction: ground lateral friction coefficient.
         render: open the GUI client instead of DIRECT.
         fixed_base: bolt the base to the world (for tests of the legs alone).
+        mass_scale: factor on every link's mass and inertia (a model-mismatch test: the controller
+            keeps the nominal model).
     """
 
     def __init__(
@@ -69,8 +72,12 @@ class PyBulletPanther:
         friction: float = 1.0,
         render: bool = False,
         fixed_base: bool = False,
+        mass_scale: float = 1.0,
     ) -> None:
+        if not (friction > 0.0 and 0.0 < mass_scale <= 3.0):
+            raise ConfigError(f"friction must be > 0 and mass_scale in (0, 3], got {friction}, {mass_scale}")
         self.robot = robot
+        self.mass_scale = float(mass_scale)
         self.physics_dt_s = float(physics_dt_s)
         self.foot_radius_m = robot.foot_radius_m
         self.ground_friction = float(friction)
@@ -115,6 +122,13 @@ class PyBulletPanther:
         }
         self.joint_ids = [names[name] for name in JOINT_NAMES]
         self.foot_ids = [names[f"{leg}_foot_fixed"] for leg in LEG_NAMES]
+        if self.mass_scale != 1.0:
+            for link in range(-1, client.getNumJoints(self.body_id)):
+                mass, _, inertia = client.getDynamicsInfo(self.body_id, link)[:3]
+                client.changeDynamics(
+                    self.body_id, link, mass=mass * self.mass_scale,
+                    localInertiaDiagonal=[self.mass_scale * i for i in inertia],
+                )  # fmt: skip
         for build in self._scenery:
             build()
 
@@ -193,10 +207,15 @@ class PyBulletPanther:
         )
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
 
-    def step(self, torques: np.ndarray) -> None:
-        """Apply (12,) joint torques [N m] for one physics step."""
+    def step(self, torques: np.ndarray, external_force_world: np.ndarray | None = None) -> None:
+        """Apply (12,) joint torques [N m], and a (3,) force [N] at the base CoM if given, for one step."""
         self.client.setJointMotorControlArray(
             self.body_id, self.joint_ids, pybullet.TORQUE_CONTROL, forces=torques
         )
+        if external_force_world is not None:
+            position = self.client.getBasePositionAndOrientation(self.body_id)[0]
+            self.client.applyExternalForce(
+                self.body_id, -1, [float(f) for f in external_force_world], position, pybullet.WORLD_FRAME
+            )
         self.client.stepSimulation()
         self.t += self.physics_dt_s

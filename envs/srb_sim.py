@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rfmpc.errors import ConfigError
 from rfmpc.robot import RobotParams
 from rfmpc.so3 import rot_y
 from rfmpc.srb import BodyState, ExternalWrench, rk4_step
@@ -54,6 +55,10 @@ class SRBSimulator:
         p_feet_world: (4, 3) initial feet (projected onto the ground).
         physics_dt_s: integration step [s] (1 ms or finer in the studies).
         ground: the ground plane.
+        friction: None (the paper's studies: every commanded force is applied), or the ground's
+            Coulomb coefficient: then the ground cannot pull, and the tangential part of each force
+            is clipped to ``friction`` times its normal part (the feet do not slide; this limits
+            what a ground more slippery than the MPC assumes can transmit).
     """
 
     def __init__(
@@ -63,7 +68,11 @@ class SRBSimulator:
         p_feet_world: np.ndarray,
         physics_dt_s: float = 1e-3,
         ground: GroundPlane | None = None,
+        friction: float | None = None,
     ) -> None:
+        if friction is not None and not friction > 0.0:
+            raise ConfigError(f"friction must be > 0, got {friction}")
+        self.friction = friction
         self.robot = robot
         self.ground = GroundPlane.flat() if ground is None else ground
         self.physics_dt_s = float(physics_dt_s)
@@ -87,5 +96,17 @@ class SRBSimulator:
             self.feet[touchdown] = self.ground.project(swing_feet_world[touchdown])
         self._stance = stance.copy()
         applied = np.where(stance[:, None], forces_world, 0.0)
+        if self.friction is not None:
+            applied = self.transmitted(applied)
         self.state = rk4_step(self.state, applied, self.feet, self.robot, self.physics_dt_s, external)
         self.t += self.physics_dt_s
+
+    def transmitted(self, forces_world: np.ndarray) -> np.ndarray:
+        """(4, 3) forces the ground can transmit: no pull, tangential part within the friction cone."""
+        normal = self.ground.normal_world
+        pressing = np.maximum(forces_world @ normal, 0.0)
+        tangential = forces_world - (forces_world @ normal)[:, None] * normal
+        size = np.linalg.norm(tangential, axis=1)
+        limit = self.friction * pressing
+        scale = np.where(size > limit, limit / np.maximum(size, 1e-12), 1.0)
+        return pressing[:, None] * normal + scale[:, None] * tangential

@@ -95,3 +95,33 @@ def test_rgb_array_frames_show_the_robot():
     assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
     assert frame.std() > 5.0  # not a blank image
     env.close()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_lateral_push_moves_the_body_sideways_and_is_recovered(backend):
+    from envs.disturbance import Push
+
+    env = gymnasium.make("Panther/Trot-v0", backend=backend, push=Push((0.0, 20.0, 0.0), 0.4, 0.2))
+    env.reset(seed=0)
+    lateral = []
+    for _ in range(75):  # 3 s
+        _, _, terminated, _, _ = env.step(np.zeros(17, dtype=np.float32))
+        assert not terminated
+        lateral.append(env.unwrapped._body.v_com_world[1])
+    # measured peaks 0.34 (srb) and 0.39 m/s (pybullet) right after the push, about 0.03 at the end
+    assert max(lateral[10:20]) > 0.2 and abs(lateral[-1]) < 0.1
+    env.close()
+
+
+def test_disturbance_options_are_checked_at_the_edge():
+    from envs.disturbance import Push
+    from rfmpc.errors import ConfigError
+
+    with pytest.raises(ValueError, match="friction"):
+        gymnasium.make("Panther/Trot-v0", backend="srb", friction=0.0)
+    with pytest.raises(ValueError, match="mass_scale"):
+        gymnasium.make("Panther/Trot-v0", backend="srb", mass_scale=-1.0)
+    with pytest.raises(ConfigError, match="duration"):
+        Push((0.0, 20.0, 0.0), 1.0, 0.0)
+    with pytest.raises(ConfigError, match="three finite"):
+        Push((0.0, np.nan, 0.0), 1.0, 0.2)

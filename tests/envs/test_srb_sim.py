@@ -62,3 +62,13 @@ def test_touchdown_puts_the_foot_on_the_ground_plane_and_external_force_pushes()
     before = sim.state.v_com_world[1]
     sim.step(ZERO, NO_STANCE, sim.feet, push)
     assert sim.state.v_com_world[1] - before == pytest.approx(11.0 / PANTHER.mass_kg * 1e-3)
+
+
+def test_a_slippery_ground_transmits_no_pull_and_at_most_mu_times_the_normal_force():
+    sim = SRBSimulator(PANTHER, BodyState.standing(PANTHER), PANTHER.nominal_feet_world(), friction=0.2)
+    forces = np.array([[10.0, 0.0, 10.0], [0.0, 1.0, 10.0], [3.0, 4.0, 20.0], [5.0, 0.0, -2.0]])
+    transmitted = sim.transmitted(forces)
+    np.testing.assert_allclose(transmitted[0], [2.0, 0.0, 10.0])  # clipped to 0.2 * 10 N
+    np.testing.assert_allclose(transmitted[1], forces[1])  # inside the cone
+    np.testing.assert_allclose(transmitted[2], [2.4, 3.2, 20.0])  # 5 N clipped to 4 N, same direction
+    np.testing.assert_allclose(transmitted[3], 0.0)  # the ground cannot pull
