@@ -58,7 +58,7 @@ from rfmpc.locomotion import (
     RampReference,
 )
 from rfmpc.mpc import RFMPC
-from rfmpc.reference import PlanarCommand, VelocityRampReference
+from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference
 from rfmpc.robot import PANTHER
 from rfmpc.solvers import make_solver
 from rfmpc.srb import BodyState, ExternalWrench
@@ -241,6 +241,22 @@ class PantherEnv(gymnasium.Env):
         if self.timing_in_info:
             info["mpc_solve_ms"] = self.last_mpc_solve_ms
         return self._observation(), reward, terminated, False, info
+
+    # --- what evaluation reads ---------------------------------------------------------------------
+    @property
+    def body(self) -> BodyState:
+        """The body state the controller acts on (ground truth), in {S}."""
+        return self._body
+
+    @property
+    def mpc_forces_world(self) -> np.ndarray:
+        """(4, 3) ground-reaction forces of the latest MPC tick [N], zero on swing legs."""
+        return self._controller.last_command.mpc.forces_world.copy()
+
+    @property
+    def reference_now(self) -> HorizonReference:
+        """The horizon reference of the latest MPC tick (index 0: now)."""
+        return self._controller.last_command.reference
 
     def close(self) -> None:
         """Release the physics clients."""
