@@ -1,6 +1,7 @@
 """Gymnasium environments and simulation backends of Panther (PyBullet, and the SRB plant).
 
-Importing this package registers ``Panther/Trot-v0``, ``Panther/Bound-v0`` and ``Panther/Pose-v0``
+Importing this package registers ``Panther/Trot-v0``, ``Panther/Bound-v0``, ``Panther/Pose-v0`` and
+``Panther/Balance-v0``
 (10 s episodes of 0.04 s decisions); pass ``backend="srb"`` to ``gymnasium.make`` for the
 single-rigid-body plant.
 """
@@ -9,7 +10,7 @@ import gymnasium
 
 DECISIONS_PER_EPISODE = 250  # 10 s at 0.04 s per decision
 
-for _task in ("trot", "bound", "pose"):
+for _task in ("trot", "bound", "pose", "balance"):
     _id = f"Panther/{_task.capitalize()}-v0"
     if _id not in gymnasium.registry:
         gymnasium.register(

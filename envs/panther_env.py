@@ -43,11 +43,18 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.disturbance import Push
+from envs.imu import SimulatedImu
+from envs.panther_urdf import LegMassModel
+from envs.platform import RockingMotion, RockingPlatform
+from envs.pybullet_sim import PyBulletPanther
 from envs.srb_sim import SRBSimulator
 from rfmpc import so3
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.config import EXP_POSE, EXP_TROT_WALK, SIM_BOUND, SIM_POSE, SIM_TROT_WALK
+from rfmpc.contact import KneeMomentumObserver
 from rfmpc.errors import ShapeError
+from rfmpc.estimation import ComplementaryFilter
+from rfmpc.event_gait import EventBasedGait
 from rfmpc.gait import STAND, WALKING_TROT, GaitParams, GaitSchedule
 from rfmpc.leg import inverse_kinematics
 from rfmpc.locomotion import (
@@ -83,10 +90,16 @@ _OBSERVATION_BOUNDS = np.concatenate(
         np.full(ACTION_SIZE, 1.0),  # last action
     ]
 ).astype(np.float32)
-TASKS = ("trot", "bound", "pose")
+TASKS = ("trot", "bound", "pose", "balance")
 BOUND_TIMING = GaitParams("bound", stance_s=0.1, swing_s=0.16, offsets=(0.0, 0.0, 0.5, 0.5))
 """Table II Sim. Bound timing (front pair, then hind pair, flights of 30 ms)."""
 BACKENDS = ("pybullet", "srb")
+PLATFORM_TOP_M = 0.06
+"""Height of the balance platform's surface when level [m]."""
+EVENT_GAIT_SETTINGS = {"threshold_Nm": 0.3, "late_depth_m": 0.04, "late_timeout_s": 0.05}
+"""Touchdown detection settings measured on the PyBullet trot (every touchdown seen by the observer)."""
+STATE_SOURCES = ("ground_truth", "estimator")
+CONTACT_DETECTIONS = ("schedule", "observer")
 
 
 class PantherEnv(gymnasium.Env):
@@ -109,6 +122,15 @@ class PantherEnv(gymnasium.Env):
         mass_scale: factor on the simulated robot's mass and inertia; the controller keeps the
             nominal model (a model-mismatch test).
         push: a timed force on the body (:class:`envs.disturbance.Push`), in episode time.
+        platform_motion: the rocking of the balance task's platform (default 0.15 rad at 0.5 Hz).
+        state_source: what the controller and the observation see: "ground_truth" (the simulator's
+            base state) or "estimator" (PyBullet only: the complementary filter of eq. 51 on a
+            simulated noisy, biased IMU and the leg kinematics). Reward and termination always use
+            the true state. Default: "estimator" on PyBullet (the robot's stack), "ground_truth" on
+            the SRB plant (which has no IMU or joints).
+        contact_detection: "schedule" (the time-based gait) or "observer" (PyBullet only:
+            touchdowns detected by the knee momentum observer of eq. 52, the schedule as fallback).
+            Default: "observer" on PyBullet, "schedule" on the SRB plant.
     """
 
     metadata = {"render_modes": ("rgb_array", "human"), "render_fps": 25}  # noqa: RUF012 - gymnasium's name
@@ -125,24 +147,40 @@ class PantherEnv(gymnasium.Env):
         friction: float = 1.0,
         mass_scale: float = 1.0,
         push: Push | None = None,
+        platform_motion: RockingMotion | None = None,
+        state_source: str | None = None,
+        contact_detection: str | None = None,
     ) -> None:
         if task not in TASKS or backend not in BACKENDS:
             raise ValueError(
                 f"task must be one of {TASKS} and backend one of {BACKENDS}, got {task!r}, {backend!r}"
             )
+        pybullet = backend == "pybullet"
+        state_source = state_source or ("estimator" if pybullet else "ground_truth")
+        contact_detection = contact_detection or ("observer" if pybullet else "schedule")
+        if state_source not in STATE_SOURCES or contact_detection not in CONTACT_DETECTIONS:
+            raise ValueError(
+                f"state_source must be one of {STATE_SOURCES} and contact_detection one of "
+                f"{CONTACT_DETECTIONS}, got {state_source!r}, {contact_detection!r}"
+            )
+        if backend == "srb" and (state_source, contact_detection) != ("ground_truth", "schedule"):
+            raise ValueError("the srb backend has no IMU or joints: it runs on ground truth and the schedule")
+        if platform_motion is not None and task != "balance":
+            raise ValueError(f"platform_motion is for the balance task, not {task!r}")
+        self.state_source, self.contact_detection = state_source, contact_detection
+        self.platform_motion = RockingMotion() if platform_motion is None else platform_motion
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {render_mode!r}")
         self.task, self.backend, self.render_mode = task, backend, render_mode
-        default = {"trot": (0.5, 0.0, 0.0), "bound": (1.0, 0.0, 0.0), "pose": (0.0, 0.0, 0.0)}[task]
+        default = {"trot": (0.5, 0.0, 0.0), "bound": (1.0, 0.0, 0.0)}.get(task, (0.0, 0.0, 0.0))
         self.command = np.asarray(default if command is None else command, dtype=float)
         if self.command.shape != (3,) or not np.isfinite(self.command).all():
             raise ValueError(f"command must be three finite numbers, got {command!r}")
-        pybullet = backend == "pybullet"
         if task == "trot":
             self.mpc_config, self.gait_params = (EXP_TROT_WALK if pybullet else SIM_TROT_WALK), WALKING_TROT
         elif task == "bound":  # the Sim. Bound gains on both backends (Exp. Bound's fell in PyBullet)
             self.mpc_config, self.gait_params = SIM_BOUND, BOUND_TIMING
-        else:
+        else:  # pose and balance
             self.mpc_config, self.gait_params = (EXP_POSE if pybullet else SIM_POSE), STAND
         mpc_period = 1.0 / self.mpc_config.rate_hz
         ticks = decision_period_s / mpc_period
@@ -169,6 +207,8 @@ class PantherEnv(gymnasium.Env):
         self.last_mpc_solve_ms = 0.0
         self._sim = None
         self._viewer = None
+        self._platform = None
+        self._ground_z_m = PLATFORM_TOP_M if task == "balance" else 0.0
 
     # --- episode ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -180,40 +220,70 @@ class PantherEnv(gymnasium.Env):
         self._last_action = np.zeros(ACTION_SIZE)
         self._gait = GaitSchedule(self.gait_params, 0.0)
         self._timing = (self.gait_params.stance_s, self.gait_params.swing_s)
-        if self.task == "trot":
-            self._ramp = VelocityRampReference(PANTHER, PlanarCommand(*self.command), accel_mps2=0.5)
-            base = RampReference(self._ramp)
-        elif self.task == "bound":
-            plan = BoundingPlan.from_timing(BOUND_TIMING.stance_s, BOUND_TIMING.swing_s, PANTHER)
-            base = BoundingReference(plan, PANTHER, PlanarCommand(*self.command), accel_mps2=1.0)
-            self._ramp = base.ramp
-        else:
-            dz, pitch, yaw = self.command
-            self._pose = so3.rot_z(yaw) @ so3.rot_y(pitch)
-            base = PoseReference([0.0, 0.0, PANTHER.nominal_height_m + dz], self._pose, PANTHER)
-        self._reference = OffsetReference(base)
+        self._reference = OffsetReference(self._base_reference())
+        contact_plan = self._gait
+        if self.contact_detection == "observer" and not self.gait_params.always_stance:
+            observer = KneeMomentumObserver(LegMassModel().knee_inertia(), 100.0, PHYSICS_DT_S)
+            contact_plan = EventBasedGait(self._gait, observer, **EVENT_GAIT_SETTINGS)
         self._controller = LocomotionController(
-            RFMPC(self.mpc_config, solver=self.qp_solver), self._gait, self._reference, PANTHER, FOOTHOLD_GAIN
+            RFMPC(self.mpc_config, solver=self.qp_solver),
+            contact_plan,
+            self._reference,
+            PANTHER,
+            FOOTHOLD_GAIN,
         )
         if self.backend == "pybullet":
-            if self._sim is None:
-                from envs.pybullet_sim import PyBulletPanther
-
-                self._sim = PyBulletPanther(
-                    physics_dt_s=PHYSICS_DT_S, friction=self.friction, render=self._gui(),
-                    mass_scale=self.mass_scale,
-                )  # fmt: skip
-            measurement = self._sim.reset(height_m=height)
-            self._body, self._q, self._dq = measurement.body, measurement.q, measurement.dq
+            self._reset_pybullet(height)
         else:
-            body = BodyState(np.array([0.0, 0.0, height]), np.zeros(3), np.eye(3), np.zeros(3))
-            self._sim = SRBSimulator(
-                self._plant_robot, body, PANTHER.nominal_feet_world(), PHYSICS_DT_S, friction=self.friction
+            body = BodyState(
+                np.array([0.0, 0.0, self._ground_z_m + height]), np.zeros(3), np.eye(3), np.zeros(3)
             )
-            self._body = self._sim.state
+            motion = None
+            if self.task == "balance":
+                motion = lambda t_s: self.platform_motion.top_frame(t_s, PLATFORM_TOP_M)  # noqa: E731
+            feet = PANTHER.nominal_feet_world() + np.array([0.0, 0.0, self._ground_z_m])
+            self._sim = SRBSimulator(
+                self._plant_robot, body, feet, PHYSICS_DT_S, friction=self.friction, ground_motion=motion
+            )
+            self._truth = self._body = self._sim.state
             self._q = self._joint_angles_from_feet(self._sim.state, self._sim.feet)
             self._dq = np.zeros(12)
         return self._observation(), {"t": 0.0}
+
+    def _base_reference(self):
+        """The task's reference source before the policy's offsets."""
+        if self.task == "trot":
+            self._ramp = VelocityRampReference(PANTHER, PlanarCommand(*self.command), accel_mps2=0.5)
+            return RampReference(self._ramp)
+        if self.task == "bound":
+            plan = BoundingPlan.from_timing(BOUND_TIMING.stance_s, BOUND_TIMING.swing_s, PANTHER)
+            reference = BoundingReference(plan, PANTHER, PlanarCommand(*self.command), accel_mps2=1.0)
+            self._ramp = reference.ramp
+            return reference
+        dz, pitch, yaw = self.command
+        self._pose = so3.rot_z(yaw) @ so3.rot_y(pitch)
+        return PoseReference(
+            [0.0, 0.0, self._ground_z_m + PANTHER.nominal_height_m + dz], self._pose, PANTHER
+        )
+
+    def _reset_pybullet(self, height: float) -> None:
+        if self._sim is None:
+            self._sim = PyBulletPanther(
+                physics_dt_s=PHYSICS_DT_S, friction=self.friction, render=self._gui(),
+                mass_scale=self.mass_scale,
+            )  # fmt: skip
+            if self.task == "balance":
+                self._platform = RockingPlatform(self._sim, self.platform_motion, PLATFORM_TOP_M)
+        measurement = self._sim.reset(height_m=height, ground_z_m=self._ground_z_m)
+        self._truth = measurement.body
+        self._q, self._dq = measurement.q, measurement.dq
+        self._body = self._truth
+        if self.state_source == "estimator":
+            self._imu = SimulatedImu(self.np_random)
+            anchor_height = None if self.task == "balance" else self._ground_z_m  # the board moves
+            self._estimator = ComplementaryFilter(PANTHER, PHYSICS_DT_S, ground_height_m=anchor_height)
+            body = self._truth
+            self._estimator.reset(body.p_com_world, body.v_com_world, body.R_world_from_body, self._q)
 
     def step(self, action):
         """Apply one action for ``decision_period_s``; returns (obs, reward, terminated, truncated, info)."""
@@ -245,7 +315,12 @@ class PantherEnv(gymnasium.Env):
     # --- what evaluation reads ---------------------------------------------------------------------
     @property
     def body(self) -> BodyState:
-        """The body state the controller acts on (ground truth), in {S}."""
+        """The true body state in {S} (the simulator's)."""
+        return self._truth
+
+    @property
+    def controller_body(self) -> BodyState:
+        """The body state the controller and the observation see: the truth, or the estimate."""
         return self._body
 
     @property
@@ -277,7 +352,10 @@ class PantherEnv(gymnasium.Env):
             if timing != self._timing or shift.any():
                 params = GaitParams(base.name, timing[0], timing[1], base.offsets)
                 self._gait = self._gait.retimed(params, self._t, shift if shift.any() else None)
-                self._controller.gait = self._gait
+                if isinstance(self._controller.gait, EventBasedGait):
+                    self._controller.gait.schedule = self._gait
+                else:
+                    self._controller.gait = self._gait
                 self._timing = timing
         offsets = np.zeros((4, 3))
         offsets[:, :2] = FOOTHOLD_RANGE_M * action[6:14].reshape(4, 2)
@@ -300,9 +378,18 @@ class PantherEnv(gymnasium.Env):
         push = None if self.push is None else self.push.force_at(t)
         if self.backend == "pybullet":
             torques = controller.joint_torques(t, self._body, self._q, self._dq)
+            if self._platform is not None:
+                self._platform.drive(t)
             self._sim.step(torques, push)
             m = self._sim.measure()
-            self._body, self._q, self._dq = m.body, m.q, m.dq
+            self._q, self._dq = m.q, m.dq
+            if self.state_source == "estimator":
+                acceleration = (m.body.v_com_world - self._truth.v_com_world) / PHYSICS_DT_S
+                imu = self._imu.read(m.body, acceleration)
+                self._body = self._estimator.update(imu, m.q, m.dq, controller.in_stance(t + PHYSICS_DT_S))
+            else:
+                self._body = m.body
+            self._truth = m.body
         else:
             sim = self._sim
             if t >= self._next_tick_s - 1e-9:  # the MPC tick
@@ -311,7 +398,7 @@ class PantherEnv(gymnasium.Env):
             command = controller.last_command
             external = None if push is None else ExternalWrench(push, np.zeros(3))
             sim.step(command.mpc.forces_world, controller.in_stance(t), command.swing_feet_world, external)
-            self._body = sim.state
+            self._truth = self._body = sim.state
             if measure_joints:
                 q = self._joint_angles_from_feet(sim.state, sim.feet)
                 self._dq, self._q = (q - self._q) / PHYSICS_DT_S, q
@@ -339,7 +426,7 @@ class PantherEnv(gymnasium.Env):
         return np.clip(observation, -_OBSERVATION_BOUNDS, _OBSERVATION_BOUNDS)
 
     def _reward_terms(self, qp_failures: int) -> dict[str, float]:
-        body = self._body
+        body = self._truth
         rotation = body.R_world_from_body
         omega_world = rotation @ body.omega_body
         if self.task in ("trot", "bound"):
@@ -350,7 +437,8 @@ class PantherEnv(gymnasium.Env):
         else:
             error = so3.log(self._pose.T @ rotation)
             tracking = float(np.exp(-(error @ error) / 0.1**2))
-            yaw_rate_command, height_target = 0.0, PANTHER.nominal_height_m + self.command[0]
+            yaw_rate_command = 0.0
+            height_target = self._ground_z_m + PANTHER.nominal_height_m + self.command[0]
         return {
             "tracking": tracking,
             "yaw_rate": 0.5 * float(np.exp(-((omega_world[2] - yaw_rate_command) ** 2) / 0.5**2)),
@@ -361,7 +449,7 @@ class PantherEnv(gymnasium.Env):
         }
 
     def _fallen(self) -> bool:
-        body = self._body
+        body = self._truth
         if not body.is_finite():
             return True
         return bool(body.p_com_world[2] < 0.1 or body.R_world_from_body[2, 2] < np.cos(1.0))
@@ -380,19 +468,17 @@ class PantherEnv(gymnasium.Env):
             return None
         if self.render_mode == "human":
             if self.backend == "srb" and self._gui():
-                self._srb_viewer(gui=True).show(self._body, self._q)
+                self._srb_viewer(gui=True).show(self._truth, self._q)
             return None
         if self.backend == "pybullet":
             viewer = self._sim
         else:
             viewer = self._srb_viewer(gui=False)
-            viewer.show(self._body, self._q)
-        return viewer.camera_image(self._body.p_com_world)
+            viewer.show(self._truth, self._q)
+        return viewer.camera_image(self._truth.p_com_world)
 
     def _srb_viewer(self, gui: bool):
         """A PyBullet scene that only displays the SRB backend's robot (posed from its state)."""
-        from envs.pybullet_sim import PyBulletPanther
-
         if self._viewer is None:
             self._viewer = PyBulletPanther(physics_dt_s=PHYSICS_DT_S, render=gui)
         return self._viewer

@@ -14,6 +14,7 @@ import pybullet
 
 from envs.pybullet_sim import PyBulletPanther, rotation_from_quaternion
 from rfmpc.errors import ConfigError
+from rfmpc.so3 import rot_x, rot_y
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,18 @@ class RockingMotion:
         """(roll, pitch) of the platform at ``t_s`` [rad]."""
         phase = 2.0 * np.pi * self.frequency_hz * t_s
         return self.amplitude_rad * np.sin(phase), self.amplitude_rad * np.sin(phase + 0.5 * np.pi)
+
+    def top_frame(self, t_s: float, top_height_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation (3, 3) and origin (3,) in {S} of the board's upper surface at ``t_s``.
+
+        The same geometry as :class:`RockingPlatform`: the board turns by R = R_x(roll) R_y(pitch)
+        about a pivot in its mid-plane, half a board thickness below the surface's centre.
+        """
+        roll, pitch = self.angles(t_s)
+        rotation = rot_x(roll) @ rot_y(pitch)
+        half_thickness = RockingPlatform.HALF_EXTENTS[2]
+        pivot = np.array([0.0, 0.0, top_height_m - half_thickness])
+        return rotation, pivot + rotation @ np.array([0.0, 0.0, half_thickness])
 
 
 class RockingPlatform:

@@ -9,6 +9,7 @@ model of its own (the MPC's constraints are the only unilaterality), as in the p
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,8 @@ class SRBSimulator:
             Coulomb coefficient: then the ground cannot pull, and the tangential part of each force
             is clipped to ``friction`` times its normal part (the feet do not slide; this limits
             what a ground more slippery than the MPC assumes can transmit).
+        ground_motion: for a moving support (the rocking platform), ``t -> (R (3, 3), origin (3,))``
+            of the ground's frame in {S}, its surface the frame's x-y plane; stance feet move with it.
     """
 
     def __init__(
@@ -69,17 +72,34 @@ class SRBSimulator:
         physics_dt_s: float = 1e-3,
         ground: GroundPlane | None = None,
         friction: float | None = None,
+        ground_motion: Callable[[float], tuple[np.ndarray, np.ndarray]] | None = None,
     ) -> None:
         if friction is not None and not friction > 0.0:
             raise ConfigError(f"friction must be > 0, got {friction}")
         self.friction = friction
         self.robot = robot
         self.ground = GroundPlane.flat() if ground is None else ground
+        self.ground_motion = ground_motion
         self.physics_dt_s = float(physics_dt_s)
         self.state = state
-        self.feet = self.ground.project(np.array(p_feet_world, dtype=float))
         self.t = 0.0
+        self._move_ground()
+        self.feet = self.ground.project(np.array(p_feet_world, dtype=float))
+        self._feet_on_ground = self._to_ground_frame(self.feet)
         self._stance = np.ones(4, dtype=bool)
+
+    def _move_ground(self) -> None:
+        """Put the ground plane where ``ground_motion`` has it at :attr:`t`."""
+        if self.ground_motion is not None:
+            rotation, origin = self.ground_motion(self.t)
+            self._ground_frame = (np.asarray(rotation, dtype=float), np.asarray(origin, dtype=float))
+            self.ground = GroundPlane(self._ground_frame[1], self._ground_frame[0][:, 2])
+
+    def _to_ground_frame(self, points_world: np.ndarray) -> np.ndarray | None:
+        if self.ground_motion is None:
+            return None
+        rotation, origin = self._ground_frame
+        return (points_world - origin) @ rotation
 
     def step(
         self,
@@ -91,9 +111,16 @@ class SRBSimulator:
         """Advance one physics step with (4, 3) forces on the (4,) stance legs."""
         touchdown = stance & ~self._stance
         swing = ~stance
+        self._move_ground()
+        if self.ground_motion is not None:  # stance feet ride on the moving ground
+            rotation, origin = self._ground_frame
+            held = stance & self._stance
+            self.feet[held] = origin + self._feet_on_ground[held] @ rotation.T
         self.feet[swing] = swing_feet_world[swing]
         if touchdown.any():
             self.feet[touchdown] = self.ground.project(swing_feet_world[touchdown])
+            if self.ground_motion is not None:
+                self._feet_on_ground[touchdown] = self._to_ground_frame(self.feet[touchdown])
         self._stance = stance.copy()
         applied = np.where(stance[:, None], forces_world, 0.0)
         if self.friction is not None:

@@ -10,7 +10,7 @@ from gymnasium.utils import env_checker
 import envs  # noqa: F401 - registers the ids
 from rfmpc.errors import ShapeError
 
-IDS = ("Panther/Trot-v0", "Panther/Bound-v0", "Panther/Pose-v0")
+IDS = ("Panther/Trot-v0", "Panther/Bound-v0", "Panther/Pose-v0", "Panther/Balance-v0")
 BACKENDS = ("pybullet", "srb")
 
 
@@ -125,3 +125,53 @@ def test_disturbance_options_are_checked_at_the_edge():
         Push((0.0, 20.0, 0.0), 1.0, 0.0)
     with pytest.raises(ConfigError, match="three finite"):
         Push((0.0, np.nan, 0.0), 1.0, 0.2)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_balance_keeps_the_body_level_on_the_rocking_platform(backend):
+    env = gymnasium.make("Panther/Balance-v0", backend=backend)
+    env.reset(seed=0)
+    tilt = []
+    for _ in range(75):  # 3 s, 1.5 rocking periods
+        _, _, terminated, _, _ = env.step(np.zeros(17, dtype=np.float32))
+        assert not terminated
+        tilt.append(np.arccos(min(1.0, env.unwrapped.body.R_world_from_body[2, 2])))
+    # board tilt 0.15 rad; measured body tilt over 10 s: 0.0004 (srb), 0.017 (pybullet on the
+    # estimator, whose IMU attitude noise is 0.005 rad), 0.0025 rad (pybullet on ground truth)
+    assert max(tilt) < 0.035
+    if backend == "pybullet":
+        assert env.unwrapped._platform.tilt_rad() > 0.1 and env.unwrapped._platform.feet_on_board().all()
+    env.close()
+
+
+def test_pybullet_runs_on_the_estimator_and_the_observer_by_default_or_on_ground_truth():
+    """The default stack (IMU + leg-kinematics filter, observer touchdowns) against ground truth."""
+    from rfmpc.event_gait import EventBasedGait
+
+    results = {}
+    for options in ({}, {"state_source": "ground_truth", "contact_detection": "schedule"}):
+        env = gymnasium.make("Panther/Trot-v0", **options)
+        env.reset(seed=0)
+        height_error, speed = [], []
+        for _ in range(50):  # 2 s
+            _, _, terminated, _, _ = env.step(np.zeros(17, dtype=np.float32))
+            assert not terminated
+            truth, seen = env.unwrapped.body, env.unwrapped.controller_body
+            height_error.append(seen.p_com_world[2] - truth.p_com_world[2])
+            speed.append(truth.v_com_world[0])
+        results[env.unwrapped.state_source] = (np.abs(height_error).max(), np.mean(speed[25:]))
+        gait = env.unwrapped._controller.gait
+        assert isinstance(gait, EventBasedGait) == (not options)
+        if not options:
+            kinds = [kind for _, _, kind in gait.touchdown_times]
+            assert len(kinds) >= 12 and "timeout" not in kinds  # measured 14, all seen by the observer
+        env.close()
+    assert results["ground_truth"][0] == 0.0
+    assert 0.0 < results["estimator"][0] < 0.01  # measured 0.6 mm over 10 s
+    for _, mean_speed in results.values():
+        assert abs(mean_speed - 0.5) < 0.1
+
+
+def test_the_srb_backend_rejects_the_estimator():
+    with pytest.raises(ValueError, match="srb backend"):
+        gymnasium.make("Panther/Trot-v0", backend="srb", state_source="estimator")
