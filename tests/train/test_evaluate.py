@@ -108,9 +108,9 @@ def test_srb_trot_writes_sane_metrics_plots_and_trace(srb_trot):
     assert set(REQUIRED_KEYS) <= set(written)
     assert written["survived"] is True and written["steps"] == 50
     assert written["backend"] == "srb" and written["command"] == [0.5, 0.0, 0.0] and written["push"] is None
-    assert 0.0 < written["mean_vel_error_mps"] < 0.08  # measured 0.041 (2 s, seed 0)
-    assert written["mean_vel_error_mps"] <= written["max_vel_error_mps"] < 0.2  # measured 0.085
-    assert 0.0 < written["max_orient_dev_rad"] < 0.05  # measured 0.014
+    assert 0.0 < written["mean_vel_error_mps"] < 0.1  # measured 0.041-0.054 (2 s, seed 0); target 0.1
+    assert written["mean_vel_error_mps"] <= written["max_vel_error_mps"] < 0.2  # measured 0.085-0.117
+    assert 0.0 < written["max_orient_dev_rad"] < 0.05  # measured 0.014-0.022
     assert 0.0 < written["mean_mpc_solve_ms"] < 100.0
     assert written["qp_failures"] == 0
     assert written["sim_seconds_per_wall_second"] > 0.0
