@@ -32,8 +32,11 @@ class Push:
                 f"Push needs start_s >= 0 and duration_s > 0, got {self.start_s}, {self.duration_s}"
             )
 
+    def active(self, t_s):
+        """Whether the push acts at ``t_s`` (a float, or an array of times: a bool array)."""
+        t = np.asarray(t_s, dtype=float)
+        return (self.start_s - 1e-9 <= t) & (t < self.start_s + self.duration_s - 1e-9)
+
     def force_at(self, t_s: float) -> np.ndarray | None:
         """(3,) force [N] acting at ``t_s``, or None outside the push."""
-        if self.start_s - 1e-9 <= t_s < self.start_s + self.duration_s - 1e-9:
-            return np.asarray(self.force_world, dtype=float)
-        return None
+        return np.asarray(self.force_world, dtype=float) if self.active(t_s) else None

@@ -64,7 +64,7 @@ from rfmpc.locomotion import (
     PoseReference,
     RampReference,
 )
-from rfmpc.mpc import RFMPC
+from rfmpc.mpc import RFMPC, MPCResult
 from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference
 from rfmpc.robot import PANTHER
 from rfmpc.solvers import make_solver
@@ -215,8 +215,7 @@ class PantherEnv(gymnasium.Env):
         """Stand the robot at rest (a few millimetres of seeded height noise) and start the task."""
         super().reset(seed=seed)
         height = PANTHER.nominal_height_m + float(self.np_random.uniform(-0.005, 0.005))
-        self._t = 0.0
-        self._next_tick_s = 0.0
+        self._t, self._step_count, self._next_tick_step = 0.0, 0, 0
         self._last_action = np.zeros(ACTION_SIZE)
         self._gait = GaitSchedule(self.gait_params, 0.0)
         self._timing = (self.gait_params.stance_s, self.gait_params.swing_s)
@@ -296,12 +295,11 @@ class PantherEnv(gymnasium.Env):
         self._apply(action)
         solve_ms, failures, statuses = [], 0, set()
         steps = round(self.decision_period_s / PHYSICS_DT_S)
-        for step in range(steps):
-            ticked = self._physics_step(measure_joints=step >= steps - 2)
-            if ticked is not None:
-                solve_ms.append(1e3 * ticked.total_time_s)
-                failures += int(not ticked.ok)
-                statuses.add(ticked.status.value)
+        advance = self._advance_pybullet if self.backend == "pybullet" else self._advance_srb
+        for result in advance(steps):
+            solve_ms.append(1e3 * result.total_time_s)
+            failures += int(not result.ok)
+            statuses.add(result.status.value)
         self._last_action = action
         terms = self._reward_terms(failures)
         reward = float(sum(terms.values()))
@@ -367,44 +365,78 @@ class PantherEnv(gymnasium.Env):
         self._reference.pitch_rad = PITCH_RANGE_RAD * action[16]
 
     # --- simulation -------------------------------------------------------------------------------
-    def _physics_step(self, measure_joints: bool):
-        """One physics step; returns the MPC result if the MPC ticked.
-
-        The SRB backend derives joint angles (inverse kinematics) only when ``measure_joints``: the
-        last two steps of a decision, enough for the observed angles and rates.
-        """
-        controller, t = self._controller, self._t
-        before = controller.last_command
-        push = None if self.push is None else self.push.force_at(t)
-        if self.backend == "pybullet":
+    def _advance_pybullet(self, steps: int) -> list[MPCResult]:
+        """``steps`` physics steps of the robot's stack; the MPC results of the ticks among them."""
+        controller, sim, results = self._controller, self._sim, []
+        for _ in range(steps):
+            t = self._t
+            before = controller.last_command
             torques = controller.joint_torques(t, self._body, self._q, self._dq)
+            if controller.last_command is not before:
+                results.append(controller.last_command.mpc)
             if self._platform is not None:
                 self._platform.drive(t)
-            self._sim.step(torques, push)
-            m = self._sim.measure()
+            sim.step(torques, None if self.push is None else self.push.force_at(t))
+            self._step_count += 1
+            self._t = self._step_count * PHYSICS_DT_S
+            m = sim.measure()
             self._q, self._dq = m.q, m.dq
             if self.state_source == "estimator":
                 acceleration = (m.body.v_com_world - self._truth.v_com_world) / PHYSICS_DT_S
                 imu = self._imu.read(m.body, acceleration)
-                self._body = self._estimator.update(imu, m.q, m.dq, controller.in_stance(t + PHYSICS_DT_S))
+                self._body = self._estimator.update(imu, m.q, m.dq, controller.in_stance(self._t))
             else:
                 self._body = m.body
             self._truth = m.body
-        else:
-            sim = self._sim
-            if t >= self._next_tick_s - 1e-9:  # the MPC tick
-                controller.update(t, sim.state, sim.feet)
-                self._next_tick_s += 1.0 / self.mpc_config.rate_hz
+        return results
+
+    def _advance_srb(self, steps: int) -> list[MPCResult]:
+        """``steps`` physics steps of the SRB plant; the MPC results of the ticks among them.
+
+        Between MPC ticks the forces are held, so the plant integrates each run of physics steps
+        with the same contacts and push in one held interval (:meth:`SRBSimulator.step`); contact
+        and push switches still fall on the 1 kHz grid. The last physics step of a decision is
+        integrated alone: the joint rates are the inverse-kinematics angles' difference over it.
+        """
+        controller, sim, results = self._controller, self._sim, []
+        steps_per_tick = round(1.0 / (self.mpc_config.rate_hz * PHYSICS_DT_S))
+        done, q_before = 0, self._q
+        while done < steps:
+            if self._step_count >= self._next_tick_step:
+                results.append(controller.update(self._t, sim.state, sim.feet).mpc)
+                self._next_tick_step += steps_per_tick
+            span = min(self._next_tick_step - self._step_count, steps - done)
+            if done < steps - 1:
+                span = min(span, steps - 1 - done)
+            times = (self._step_count + np.arange(span)) * PHYSICS_DT_S
+            stance = controller.in_stance(times)
+            pushed = np.zeros(span, dtype=bool) if self.push is None else self.push.active(times)
             command = controller.last_command
-            external = None if push is None else ExternalWrench(push, np.zeros(3))
-            sim.step(command.mpc.forces_world, controller.in_stance(t), command.swing_feet_world, external)
-            self._truth = self._body = sim.state
-            if measure_joints:
-                q = self._joint_angles_from_feet(sim.state, sim.feet)
-                self._dq, self._q = (q - self._q) / PHYSICS_DT_S, q
-        self._t = t + PHYSICS_DT_S
-        after = controller.last_command
-        return after.mpc if after is not before else None
+            start = 0
+            for i in range(1, span + 1):
+                if i == span or pushed[i] != pushed[start] or (stance[i] != stance[start]).any():
+                    external = (
+                        ExternalWrench(self.push.force_at(times[start]), np.zeros(3))
+                        if pushed[start]
+                        else None
+                    )
+                    sim.step(
+                        command.mpc.forces_world,
+                        stance[start],
+                        command.swing_feet_world,
+                        external,
+                        steps=i - start,
+                    )
+                    start = i
+            self._step_count += span
+            self._t = self._step_count * PHYSICS_DT_S
+            done += span
+            if done == steps - 1:
+                q_before = self._joint_angles_from_feet(sim.state, sim.feet)
+        self._truth = self._body = sim.state
+        q = self._joint_angles_from_feet(sim.state, sim.feet)
+        self._dq, self._q = (q - q_before) / PHYSICS_DT_S, q
+        return results
 
     @staticmethod
     def _joint_angles_from_feet(body: BodyState, feet_world: np.ndarray) -> np.ndarray:

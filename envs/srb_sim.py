@@ -19,6 +19,9 @@ from rfmpc.robot import RobotParams
 from rfmpc.so3 import rot_y
 from rfmpc.srb import BodyState, ExternalWrench, rk4_step
 
+MAX_HELD_STEP_S = 0.005
+"""Longest RKMK4 step over an interval of held inputs [s]."""
+
 
 @dataclass(frozen=True)
 class GroundPlane:
@@ -107,8 +110,19 @@ class SRBSimulator:
         stance: np.ndarray,
         swing_feet_world: np.ndarray,
         external: ExternalWrench | None = None,
+        steps: int = 1,
     ) -> None:
-        """Advance one physics step with (4, 3) forces on the (4,) stance legs."""
+        """Advance ``steps`` physics steps with (4, 3) forces on the (4,) stance legs, inputs held.
+
+        On fixed ground the held interval is integrated in RKMK4 steps of at most
+        :data:`MAX_HELD_STEP_S` (fourth order under constant inputs: ten held 1 ms steps agree with
+        ten single steps to 1e-9 in R and 1e-8 rad/s in omega at |omega| = 3.5 rad/s, see the tests);
+        on moving ground, one per physics step.
+        """
+        if self.ground_motion is not None and steps > 1:
+            for _ in range(steps):
+                self.step(forces_world, stance, swing_feet_world, external)
+            return
         touchdown = stance & ~self._stance
         swing = ~stance
         self._move_ground()
@@ -125,8 +139,11 @@ class SRBSimulator:
         applied = np.where(stance[:, None], forces_world, 0.0)
         if self.friction is not None:
             applied = self.transmitted(applied)
-        self.state = rk4_step(self.state, applied, self.feet, self.robot, self.physics_dt_s, external)
-        self.t += self.physics_dt_s
+        duration = steps * self.physics_dt_s
+        pieces = max(1, int(np.ceil(duration / MAX_HELD_STEP_S - 1e-9)))
+        for _ in range(pieces):
+            self.state = rk4_step(self.state, applied, self.feet, self.robot, duration / pieces, external)
+        self.t += duration
 
     def transmitted(self, forces_world: np.ndarray) -> np.ndarray:
         """(4, 3) forces the ground can transmit: no pull, tangential part within the friction cone."""

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfmpc.errors import ConfigError
-from rfmpc.leg import foot_jacobian, foot_position_body
+from rfmpc.leg import feet_jacobian, feet_position_body
 from rfmpc.robot import RobotParams
 from rfmpc.srb import GRAVITY_WORLD, BodyState
 
@@ -70,7 +70,7 @@ class ComplementaryFilter:
         self._stance = np.ones(4, dtype=bool)
 
     def _feet_body(self, q: np.ndarray) -> np.ndarray:
-        return np.stack([foot_position_body(leg, q[3 * leg : 3 * leg + 3], self.robot) for leg in range(4)])
+        return feet_position_body(q, self.robot)
 
     def update(self, imu: ImuReading, q: np.ndarray, dq: np.ndarray, stance: np.ndarray) -> BodyState:
         """One step with the IMU sample, joint angles and rates (12,), and the legs in stance (4,)."""
@@ -84,15 +84,18 @@ class ComplementaryFilter:
         acceleration = rotation @ imu.specific_force_body + GRAVITY_WORLD
         if stance.any():
             legs = np.flatnonzero(stance)
-            leg_rates = [
-                foot_jacobian(leg, q[3 * leg : 3 * leg + 3], self.robot) @ dq[3 * leg : 3 * leg + 3]
-                for leg in legs
-            ]
-            v_legs = [
-                -rotation @ (np.cross(omega, feet_body[leg]) + rate) for leg, rate in zip(legs, leg_rates)
-            ]
-            v_enc = np.mean(v_legs, axis=0)
-            p_enc = np.mean(self._anchors[legs] - feet_body[legs] @ rotation.T, axis=0)
+            feet = feet_body[legs]
+            leg_rates = np.einsum("lij,lj->li", feet_jacobian(q, self.robot)[legs], dq.reshape(4, 3)[legs])
+            omega_cross_r = np.stack(
+                [
+                    omega[1] * feet[:, 2] - omega[2] * feet[:, 1],
+                    omega[2] * feet[:, 0] - omega[0] * feet[:, 2],
+                    omega[0] * feet[:, 1] - omega[1] * feet[:, 0],
+                ],
+                axis=1,
+            )
+            v_enc = -rotation @ (omega_cross_r + leg_rates).mean(axis=0)
+            p_enc = (self._anchors[legs] - feet @ rotation.T).mean(axis=0)
             acceleration = acceleration - self.velocity_gain * (self.v - v_enc)
             position_rate = self.v - self.position_gain * (self.p - p_enc)
         else:  # flight: inertial only

@@ -61,6 +61,37 @@ def foot_jacobian(leg: int, q: np.ndarray, robot: RobotParams) -> np.ndarray:
     )
 
 
+def feet_position_body(q: np.ndarray, robot: RobotParams) -> np.ndarray:
+    """(4, 3) all four feet in {B} relative to the CoM [m] for joint angles q (12,); vectorised
+    :func:`foot_position_body`."""
+    q_abad, q_hip, q_knee = np.asarray(q, dtype=float).reshape(4, 3).T
+    l1, l2 = robot.thigh_length_m, robot.shank_length_m
+    x = -l1 * np.sin(q_hip) - l2 * np.sin(q_hip + q_knee)
+    z = -l1 * np.cos(q_hip) - l2 * np.cos(q_hip + q_knee)
+    y = SIDE * robot.abad_offset_m
+    c, s = np.cos(q_abad), np.sin(q_abad)
+    return robot.hip_positions_body + np.stack([x, c * y - s * z, s * y + c * z], axis=1)
+
+
+def feet_jacobian(q: np.ndarray, robot: RobotParams) -> np.ndarray:
+    """(4, 3, 3) d p_foot / d q in {B} of each leg for joint angles q (12,); vectorised
+    :func:`foot_jacobian`."""
+    q_abad, q_hip, q_knee = np.asarray(q, dtype=float).reshape(4, 3).T
+    l1, l2 = robot.thigh_length_m, robot.shank_length_m
+    sin_hip, cos_hip = np.sin(q_hip), np.cos(q_hip)
+    sin_sum, cos_sum = np.sin(q_hip + q_knee), np.cos(q_hip + q_knee)
+    z = -l1 * cos_hip - l2 * cos_sum
+    y = SIDE * robot.abad_offset_m
+    dx_dhip, dx_dknee = z, -l2 * cos_sum
+    dz_dhip, dz_dknee = l1 * sin_hip + l2 * sin_sum, l2 * sin_sum
+    c, s = np.cos(q_abad), np.sin(q_abad)
+    jacobian = np.empty((4, 3, 3))
+    jacobian[:, 0] = np.stack([np.zeros(4), dx_dhip, dx_dknee], axis=1)
+    jacobian[:, 1] = np.stack([-s * y - c * z, -s * dz_dhip, -s * dz_dknee], axis=1)
+    jacobian[:, 2] = np.stack([c * y - s * z, c * dz_dhip, c * dz_dknee], axis=1)
+    return jacobian
+
+
 def inverse_kinematics(leg: int, p_leg: np.ndarray, robot: RobotParams) -> np.ndarray:
     """(3,) joint angles placing the foot at ``p_leg`` (relative to the ABAD axis point, {B}).
 
@@ -93,7 +124,6 @@ def feet_world(
 ) -> np.ndarray:
     """(4, 3) ground-contact points of the feet in {S}: kinematics to the foot sphere centre, then
     ``foot_radius_m`` straight down (the contact point on level ground)."""
-    feet = np.stack([foot_position_body(leg, q[3 * leg : 3 * leg + 3], robot) for leg in range(4)])
-    feet = p_com_world + feet @ R_world_from_body.T
+    feet = p_com_world + feet_position_body(q, robot) @ R_world_from_body.T
     feet[:, 2] -= robot.foot_radius_m
     return feet

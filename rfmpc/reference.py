@@ -130,27 +130,23 @@ class VelocityRampReference:
         )
         return velocity, yaw_rate
 
-    def _integrate(self, duration: float, sample_times: np.ndarray):
-        """Trapezoidal integration on a <= 1 ms grid; values at ``sample_times`` in [0, duration]."""
-        n_sub = max(1, int(np.ceil(duration / _SUBSTEP_S - 1e-9)))
-        grid = np.linspace(0.0, duration, n_sub + 1)
+    def _integrate(self, duration: float, intervals: int):
+        """Trapezoidal integration on a <= 1 ms grid aligned with ``intervals`` equal sample intervals
+        of [0, duration]; (xy, yaw, v_world, yaw_rate, v_heading) at the intervals + 1 sample times."""
+        per_interval = max(1, int(np.ceil(duration / (intervals * _SUBSTEP_S) - 1e-9)))
+        grid = np.linspace(0.0, duration, intervals * per_interval + 1)
         velocity, yaw_rate = self._profile(grid)
-        step = np.diff(grid)
+        step = duration / (intervals * per_interval)
         yaw = self._yaw + np.concatenate(([0.0], np.cumsum(0.5 * step * (yaw_rate[1:] + yaw_rate[:-1]))))
         c, s = np.cos(yaw), np.sin(yaw)
         v_world = np.stack(
             [c * velocity[:, 0] - s * velocity[:, 1], s * velocity[:, 0] + c * velocity[:, 1]], 1
         )
         xy = self._xy + np.concatenate(
-            (np.zeros((1, 2)), np.cumsum(0.5 * step[:, None] * (v_world[1:] + v_world[:-1]), axis=0))
+            (np.zeros((1, 2)), np.cumsum(0.5 * step * (v_world[1:] + v_world[:-1]), axis=0))
         )
-
-        def sample(values: np.ndarray) -> np.ndarray:
-            if values.ndim == 1:
-                return np.interp(sample_times, grid, values)
-            return np.stack([np.interp(sample_times, grid, values[:, j]) for j in range(values.shape[1])], 1)
-
-        return sample(xy), sample(yaw), sample(v_world), sample(yaw_rate), sample(velocity)
+        samples = slice(None, None, per_interval)
+        return xy[samples], yaw[samples], v_world[samples], yaw_rate[samples], velocity[samples]
 
     def advance(self, t_s: float) -> None:
         """Move the ramp's internal "now" to ``t_s`` (non-decreasing) [s]."""
@@ -159,17 +155,16 @@ class VelocityRampReference:
         duration = t_s - self._t
         if duration <= 0.0:
             return
-        xy, yaw, _, yaw_rate, v_heading = self._integrate(duration, np.array([duration]))
-        self._xy, self._yaw = xy[0], float(yaw[0])
-        self._v_heading, self._yaw_rate = v_heading[0], float(yaw_rate[0])
+        xy, yaw, _, yaw_rate, v_heading = self._integrate(duration, 1)
+        self._xy, self._yaw = xy[-1], float(yaw[-1])
+        self._v_heading, self._yaw_rate = v_heading[-1], float(yaw_rate[-1])
         self._t = float(t_s)
 
     def horizon(self, t_s: float, contact: np.ndarray, dt_pred_s: float) -> HorizonReference:
         """Reference for an MPC update at ``t_s`` with an (N, 4) contact schedule, step ``dt_pred_s``."""
         self.advance(t_s)
         n = contact.shape[0]
-        times = dt_pred_s * np.arange(n + 1)
-        xy, yaw, v_world, yaw_rate, _ = self._integrate(times[-1], times)
+        xy, yaw, v_world, yaw_rate, _ = self._integrate(dt_pred_s * n, n)
         p = np.empty((n + 1, 3))
         p[:, :2] = xy
         p[:, 2] = self._height

@@ -72,3 +72,29 @@ def test_a_slippery_ground_transmits_no_pull_and_at_most_mu_times_the_normal_for
     np.testing.assert_allclose(transmitted[1], forces[1])  # inside the cone
     np.testing.assert_allclose(transmitted[2], [2.4, 3.2, 20.0])  # 5 N clipped to 4 N, same direction
     np.testing.assert_allclose(transmitted[3], 0.0)  # the ground cannot pull
+
+
+def test_held_inputs_over_ten_steps_agree_with_ten_single_steps():
+    """The env integrates runs of held inputs at once (5 ms RKMK4 steps); check against 1 ms steps."""
+    rng = np.random.default_rng(2)
+    state = BodyState(
+        np.array([0.01, -0.02, 0.21]),
+        rng.normal(0.0, 0.3, 3),
+        so3.exp(rng.normal(0.0, 0.2, 3)),
+        rng.normal(0.0, 2.0, 3),
+    )
+    forces = np.array([[3.0, -1.0, 14.0], [0.0, 0.0, 0.0], [-2.0, 1.5, 16.0], [0.0, 0.0, 0.0]])
+    stance = np.array([True, False, True, False])
+    swing = PANTHER.nominal_feet_world() + np.array([0.0, 0.0, 0.05])
+    single = SRBSimulator(PANTHER, state, PANTHER.nominal_feet_world())
+    held = SRBSimulator(PANTHER, state, PANTHER.nominal_feet_world())
+    push = ExternalWrench(np.array([0.0, 20.0, 0.0]), np.zeros(3))
+    for _ in range(10):
+        single.step(forces, stance, swing, push)
+    held.step(forces, stance, swing, push, steps=10)
+    assert held.t == pytest.approx(single.t)
+    np.testing.assert_allclose(held.state.p_com_world, single.state.p_com_world, atol=1e-12)
+    np.testing.assert_allclose(held.state.v_com_world, single.state.v_com_world, atol=1e-12)
+    np.testing.assert_allclose(held.state.R_world_from_body, single.state.R_world_from_body, atol=1e-9)
+    np.testing.assert_allclose(held.state.omega_body, single.state.omega_body, atol=1e-8)
+    np.testing.assert_array_equal(held.feet, single.feet)

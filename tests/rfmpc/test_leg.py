@@ -47,3 +47,19 @@ def test_nominal_stance_is_a_symmetric_bent_leg_and_unreachable_targets_stay_fin
         assert np.isfinite(far).all()
     with pytest.raises(ShapeError):
         inverse_kinematics(0, np.array([0.0, np.nan, -0.2]), PANTHER)
+
+
+def test_vectorised_kinematics_equal_the_per_leg_functions():
+    from rfmpc.leg import feet_jacobian, feet_position_body, foot_jacobian, foot_position_body
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = rng.uniform(-1.5, 1.5, 12)
+        positions, jacobians = feet_position_body(q, PANTHER), feet_jacobian(q, PANTHER)
+        for leg in range(4):
+            np.testing.assert_allclose(
+                positions[leg], foot_position_body(leg, q[3 * leg : 3 * leg + 3], PANTHER), atol=1e-15
+            )
+            np.testing.assert_allclose(
+                jacobians[leg], foot_jacobian(leg, q[3 * leg : 3 * leg + 3], PANTHER), atol=1e-15
+            )
