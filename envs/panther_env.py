@@ -45,8 +45,7 @@ from gymnasium import spaces
 from envs.disturbance import Push
 from envs.imu import SimulatedImu
 from envs.panther_urdf import LegMassModel
-from envs.platform import RockingMotion, RockingPlatform
-from envs.pybullet_sim import PyBulletPanther
+from envs.rocking import RockingMotion
 from envs.srb_sim import SRBSimulator
 from rfmpc import so3
 from rfmpc.bound_reference import BoundingPlan
@@ -267,6 +266,10 @@ class PantherEnv(gymnasium.Env):
 
     def _reset_pybullet(self, height: float) -> None:
         if self._sim is None:
+            # imported here: PyBullet prints a banner on import, noise for SRB-only users
+            from envs.platform import RockingPlatform
+            from envs.pybullet_sim import PyBulletPanther
+
             self._sim = PyBulletPanther(
                 physics_dt_s=PHYSICS_DT_S, friction=self.friction, render=self._gui(),
                 mass_scale=self.mass_scale,
@@ -512,5 +515,7 @@ class PantherEnv(gymnasium.Env):
     def _srb_viewer(self, gui: bool):
         """A PyBullet scene that only displays the SRB backend's robot (posed from its state)."""
         if self._viewer is None:
+            from envs.pybullet_sim import PyBulletPanther
+
             self._viewer = PyBulletPanther(physics_dt_s=PHYSICS_DT_S, render=gui)
         return self._viewer

@@ -1,51 +1,17 @@
 """A platform pivoted under its centre and rocked about x and y (the balance task, paper Fig. 12).
 
 The platform is a 0.6 x 0.4 x 0.02 m board on two stacked revolute joints (roll, then pitch) at a
-pivot below its centre, driven to roll = A sin(2 pi f t) and pitch = A sin(2 pi f t + pi/2), so its
-normal circles the vertical. It lives in the robot's PyBullet client.
+pivot in its mid-plane, driven along a :class:`envs.rocking.RockingMotion`. It lives in the robot's
+PyBullet client.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 import pybullet
 
 from envs.pybullet_sim import PyBulletPanther, rotation_from_quaternion
-from rfmpc.errors import ConfigError
-from rfmpc.so3 import rot_x, rot_y
-
-
-@dataclass(frozen=True)
-class RockingMotion:
-    """Amplitude [rad] and frequency [Hz] of the rocking."""
-
-    amplitude_rad: float = 0.15
-    frequency_hz: float = 0.5
-
-    def __post_init__(self) -> None:
-        if not (0.0 <= self.amplitude_rad < 0.6 and 0.0 <= self.frequency_hz <= 5.0):
-            raise ConfigError(
-                f"RockingMotion out of range (amplitude < 0.6 rad, frequency <= 5 Hz): {self!r}"
-            )
-
-    def angles(self, t_s: float) -> tuple[float, float]:
-        """(roll, pitch) of the platform at ``t_s`` [rad]."""
-        phase = 2.0 * np.pi * self.frequency_hz * t_s
-        return self.amplitude_rad * np.sin(phase), self.amplitude_rad * np.sin(phase + 0.5 * np.pi)
-
-    def top_frame(self, t_s: float, top_height_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """Rotation (3, 3) and origin (3,) in {S} of the board's upper surface at ``t_s``.
-
-        The same geometry as :class:`RockingPlatform`: the board turns by R = R_x(roll) R_y(pitch)
-        about a pivot in its mid-plane, half a board thickness below the surface's centre.
-        """
-        roll, pitch = self.angles(t_s)
-        rotation = rot_x(roll) @ rot_y(pitch)
-        half_thickness = RockingPlatform.HALF_EXTENTS[2]
-        pivot = np.array([0.0, 0.0, top_height_m - half_thickness])
-        return rotation, pivot + rotation @ np.array([0.0, 0.0, half_thickness])
+from envs.rocking import BOARD_HALF_THICKNESS_M, RockingMotion
 
 
 class RockingPlatform:
@@ -57,7 +23,7 @@ class RockingPlatform:
         top_height_m: height of the board's upper surface when level [m].
     """
 
-    HALF_EXTENTS = (0.3, 0.2, 0.01)
+    HALF_EXTENTS = (0.3, 0.2, BOARD_HALF_THICKNESS_M)
 
     def __init__(self, sim: PyBulletPanther, motion: RockingMotion, top_height_m: float = 0.06) -> None:
         self.sim = sim

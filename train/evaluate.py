@@ -5,6 +5,7 @@
     python -m train.evaluate --env Panther/Trot-v0 --policy baseline --seconds 10 --seed 0 --out DIR
         [--command VX VY YAW_RATE] [--push-N F --push-at T [--push-duration D]] [--friction MU]
         [--mass-scale X] [--backend pybullet|srb] [--video]
+        [--state-source ground_truth|estimator] [--contact-detection schedule|observer]
 
 ``--policy baseline`` applies the zero action every step, which is exactly the pure RF-MPC baseline;
 ``--policy PATH`` loads a stable-baselines3 PPO zip and acts deterministically. ``--command`` is
@@ -90,6 +91,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mass-scale", type=_positive, default=None, help="factor on the plant's mass/inertia")
     p.add_argument("--backend", choices=("pybullet", "srb"), default="pybullet")
     p.add_argument("--video", action="store_true", help="also write video.mp4 (rgb_array frames)")
+    p.add_argument(
+        "--state-source", choices=("ground_truth", "estimator"), default=None,
+        help="what the controller sees (default: the env's: estimator on pybullet, ground truth on srb)",
+    )  # fmt: skip
+    p.add_argument(
+        "--contact-detection", choices=("schedule", "observer"), default=None,
+        help="touchdowns from the gait schedule or the momentum observer (default: the env's)",
+    )  # fmt: skip
     return p
 
 
@@ -124,7 +133,7 @@ def make_env(args: argparse.Namespace) -> gymnasium.Env:
     Only the options given are passed, so each environment keeps its own defaults.
     """
     kwargs = {"backend": args.backend}
-    for name in ("command", "friction", "mass_scale", "push"):
+    for name in ("command", "friction", "mass_scale", "push", "state_source", "contact_detection"):
         if getattr(args, name) is not None:
             kwargs[name] = tuple(args.command) if name == "command" else getattr(args, name)
     if args.video:
