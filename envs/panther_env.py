@@ -51,7 +51,7 @@ from rfmpc import so3
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.config import EXP_POSE, EXP_TROT_WALK, SIM_BOUND, SIM_POSE, SIM_TROT_WALK
 from rfmpc.contact import KneeMomentumObserver
-from rfmpc.errors import ShapeError
+from rfmpc.errors import ConfigError, ShapeError
 from rfmpc.estimation import ComplementaryFilter
 from rfmpc.event_gait import EventBasedGait
 from rfmpc.gait import STAND, WALKING_TROT, GaitParams, GaitSchedule
@@ -68,6 +68,7 @@ from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReferen
 from rfmpc.robot import PANTHER
 from rfmpc.solvers import make_solver
 from rfmpc.srb import BodyState, ExternalWrench
+from rfmpc.timing import LoopTiming
 
 ACTION_SIZE = 17
 OBSERVATION_SIZE = 68
@@ -109,7 +110,9 @@ class PantherEnv(gymnasium.Env):
         backend: "pybullet" (multibody) or "srb" (single rigid body).
         command: (vx [m/s], vy [m/s], yaw rate [rad/s]) for the trot; (height offset [m], pitch [rad],
             yaw [rad]) of the commanded pose for the pose task.
-        decision_period_s: time between actions (a multiple of the MPC period).
+        decision_period_s: time between actions (a multiple of the MPC period); the physics step
+            (1 ms), MPC period and decision period are checked together in :attr:`timing`
+            (:class:`rfmpc.timing.LoopTiming`).
         render_mode: None, "rgb_array" (headless TinyRenderer) or "human".
         timing_in_info: put the wall-clock MPC solve time in ``info["mpc_solve_ms"]`` (default).
             Gymnasium's ``check_env`` compares the info of two identical steps, which wall-clock
@@ -181,11 +184,11 @@ class PantherEnv(gymnasium.Env):
             self.mpc_config, self.gait_params = SIM_BOUND, BOUND_TIMING
         else:  # pose and balance
             self.mpc_config, self.gait_params = (EXP_POSE if pybullet else SIM_POSE), STAND
-        mpc_period = 1.0 / self.mpc_config.rate_hz
-        ticks = decision_period_s / mpc_period
-        if round(ticks) < 1 or abs(ticks - round(ticks)) > 1e-6:
-            raise ValueError(f"decision_period_s must be a multiple of the MPC period {mpc_period} s")
-        self.decision_period_s = float(decision_period_s)
+        try:
+            self.timing = LoopTiming(PHYSICS_DT_S, 1.0 / self.mpc_config.rate_hz, float(decision_period_s))
+        except ConfigError as error:
+            raise ValueError(f"decision_period_s must be a multiple of the MPC period: {error}") from None
+        self.decision_period_s = self.timing.decision_dt_s
         self.action_space = spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
         self.observation_space = spaces.Box(-_OBSERVATION_BOUNDS, _OBSERVATION_BOUNDS, dtype=np.float32)
         self.timing_in_info = bool(timing_in_info)
@@ -297,7 +300,7 @@ class PantherEnv(gymnasium.Env):
         action = np.clip(action, -1.0, 1.0)
         self._apply(action)
         solve_ms, failures, statuses = [], 0, set()
-        steps = round(self.decision_period_s / PHYSICS_DT_S)
+        steps = self.timing.physics_steps_per_decision
         advance = self._advance_pybullet if self.backend == "pybullet" else self._advance_srb
         for result in advance(steps):
             solve_ms.append(1e3 * result.total_time_s)
@@ -402,7 +405,7 @@ class PantherEnv(gymnasium.Env):
         integrated alone: the joint rates are the inverse-kinematics angles' difference over it.
         """
         controller, sim, results = self._controller, self._sim, []
-        steps_per_tick = round(1.0 / (self.mpc_config.rate_hz * PHYSICS_DT_S))
+        steps_per_tick = self.timing.physics_steps_per_mpc
         done, q_before = 0, self._q
         while done < steps:
             if self._step_count >= self._next_tick_step:
