@@ -226,7 +226,12 @@ class GaitSchedule:
         ``m = local mod T`` for ``local >= 0``, 0 before the cycle start; the leg is in stance iff
         ``m < T_st``, and ``m - eps`` is the true time into the current cycle.
         """
-        tt = _check_finite_time(t, "t")[..., None]
+        if isinstance(t, float):  # the hot path of the servo loop: skip the array round trip
+            if not math.isfinite(t):
+                raise ConfigError(f"t must be finite, got {t!r}")
+            tt = np.float64(t)
+        else:
+            tt = _check_finite_time(t, "t")[..., None]
         local = tt - self._starts + TIME_EPS_S
         m = np.mod(np.maximum(local, 0.0), self._period)
         return tt, local, m
