@@ -49,6 +49,13 @@ _PROXSUITE_STATUS = {
 }
 
 
+def _one_sided(qp: CondensedQP) -> tuple[np.ndarray, np.ndarray]:
+    """The constraints l <= C U <= u as G U <= h, finite bounds only: G (k, n), h (k,)."""
+    has_upper = qp.u < INFINITE_BOUND
+    has_lower = qp.l > -INFINITE_BOUND
+    return np.vstack([qp.C[has_upper], -qp.C[has_lower]]), np.concatenate([qp.u[has_upper], -qp.l[has_lower]])
+
+
 class ProxsuiteSolver:
     """Dense proxsuite (ProxQP) solvers kept alive across ticks, one per problem size.
 
@@ -158,15 +165,11 @@ class QpsolversSolver:
         start = time.perf_counter()
         if qp.H.shape[0] == 0:
             return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
-        has_upper = qp.u < INFINITE_BOUND
-        has_lower = qp.l > -INFINITE_BOUND
         hessian = qp.H
-        inequalities = np.vstack([qp.C[has_upper], -qp.C[has_lower]])
+        inequalities, upper_bounds = _one_sided(qp)
         if self.name in qpsolvers.sparse_solvers and self.name not in qpsolvers.dense_solvers:
             hessian, inequalities = sp.csc_matrix(hessian), sp.csc_matrix(inequalities)
-        problem = qpsolvers.Problem(
-            hessian, qp.g, G=inequalities, h=np.concatenate([qp.u[has_upper], -qp.l[has_lower]])
-        )
+        problem = qpsolvers.Problem(hessian, qp.g, G=inequalities, h=upper_bounds)
         try:
             # The backend's own warnings (e.g. "terminated with status PrimalInfeasible") would be
             # printed from inside the control loop; the returned status carries that information.
@@ -202,13 +205,9 @@ class QuadprogSolver:
         start = time.perf_counter()
         if qp.H.shape[0] == 0:
             return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
-        has_upper = qp.u < INFINITE_BOUND
-        has_lower = qp.l > -INFINITE_BOUND
-        # quadprog: min 1/2 x^T G x - a^T x  s.t.  C^T x >= b.
-        constraints = np.vstack([-qp.C[has_upper], qp.C[has_lower]])
-        bounds = np.concatenate([-qp.u[has_upper], qp.l[has_lower]])
-        try:
-            x, _, _, iterations, _, _ = quadprog.solve_qp(qp.H, -qp.g, constraints.T, bounds, 0)
+        inequalities, upper_bounds = _one_sided(qp)
+        try:  # quadprog: min 1/2 x^T G x - a^T x  s.t.  C^T x >= b
+            x, _, _, iterations, _, _ = quadprog.solve_qp(qp.H, -qp.g, -inequalities.T, -upper_bounds, 0)
         except ValueError as error:
             status = QPStatus.INFEASIBLE if "inconsistent" in str(error) else QPStatus.FAILED
             return SolverOutput(None, status, -1, time.perf_counter() - start)
