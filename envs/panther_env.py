@@ -14,12 +14,15 @@ RF-MPC baseline.
 
 | index | meaning | range at +-1 |
 |---|---|---|
-| 0, 1 | stance and swing duration, relative to the gait's | +-30 % |
-| 2-5 | phase shift of legs FL, FR, HL, HR, fraction of the period (applied once per decision) | +-0.05 |
+| 0, 1 | stance and swing duration, relative to the gait's (*) | +-30 % |
+| 2-5 | phase shift of legs FL, FR, HL, HR, fraction of the period, once per decision (*) | +-0.05 |
 | 6-13 | foothold residual (x, y) per leg, world frame | +-0.05 m |
 | 14 | forward-velocity command offset (trot) / none (pose) | +-0.3 m/s |
 | 15 | body height offset | +-0.03 m |
 | 16 | body pitch offset | +-0.15 rad |
+
+(*) from the end of the gait's start-up stance on (every leg lifted off once: 0.525 s into the
+trot, 0.23 s into the bound); ignored before, and in the pose and balance tasks.
 
 **Observation** (float32, 68, each entry clipped to a physical bound): R_world_from_body (9,
 row-major), body angular velocity (3), CoM velocity in {B} (3), CoM height (1), joint angles (12)
@@ -347,7 +350,9 @@ class PantherEnv(gymnasium.Env):
     # --- action -----------------------------------------------------------------------------------
     def _apply(self, action: np.ndarray) -> None:
         base = self.gait_params
-        if not base.always_stance:
+        # Gait actions wait for the start-up stance to end (every leg lifted off once, 0.525 s
+        # into the trot): before that the waiting legs have no phase a retiming could keep.
+        if not base.always_stance and self._t >= self._gait.startup_end_s:
             timing = (
                 base.stance_s * (1.0 + DURATION_RANGE * action[0]),
                 base.swing_s * (1.0 + DURATION_RANGE * action[1]),

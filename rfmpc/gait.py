@@ -215,6 +215,17 @@ class GaitSchedule:
         return self._params.stance_s
 
     @property
+    def startup_end_s(self) -> float:
+        """Time [s] by which every leg has lifted off once: the end of the lengthened first stances.
+
+        Before it some legs have no cycle phase yet (they wait in their first stance), so the gait
+        cannot be retimed then (:meth:`retimed`). ``t0_s`` for ``always_stance``.
+        """
+        if self._params.always_stance:
+            return self._t0
+        return float(self._first_liftoff.max())
+
+    @property
     def cycle_start_s(self) -> np.ndarray:
         """(4,) absolute time [s] at which each leg's periodic cycle starts, t0 + offsets * T."""
         return self._starts.copy()
@@ -310,10 +321,16 @@ class GaitSchedule:
         ``params.swing_s``. ``params.offsets`` is not used: the legs' relative phases come from
         where they are now, advanced by ``phase_shift`` (4,) fractions of the new period if given
         (a shift can move a leg into its other phase at once). The result describes times from
-        ``t_s`` on.
+        ``t_s`` on. Retiming a walking gait needs every leg past its lengthened first stance
+        (``t_s >= startup_end_s``): before that the waiting legs have no phase to keep, and the
+        retimed gait would lose the legs' offsets (ConfigError).
         """
         if params.always_stance:
             return GaitSchedule(params, t_s)
+        if t_s < self.startup_end_s - TIME_EPS_S:
+            raise ConfigError(
+                f"cannot retime at t = {t_s} s: legs wait in their first stance until {self.startup_end_s} s"
+            )
         stance = self.in_stance(t_s)
         progress = np.where(stance, self.stance_progress(t_s), self.swing_progress(t_s))
         starts = np.where(

@@ -175,3 +175,17 @@ def test_pybullet_runs_on_the_estimator_and_the_observer_by_default_or_on_ground
 def test_the_srb_backend_rejects_the_estimator():
     with pytest.raises(ValueError, match="srb backend"):
         gymnasium.make("Panther/Trot-v0", backend="srb", state_source="estimator")
+
+
+def test_random_actions_do_not_knock_the_baseline_over():
+    """RF-MPC stays the stabiliser under any action, the gait's start-up stance included (where a
+    retiming used to merge the diagonal pairs and drop the robot)."""
+    env = gymnasium.make("Panther/Trot-v0", backend="srb")
+    for seed in range(2):
+        env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        for _ in range(100):  # 4 s; measured: every 10 s episode survives at std 1 (returns 331-336)
+            action = np.clip(rng.normal(0.0, 1.0, 17), -1.0, 1.0).astype(np.float32)
+            _, _, terminated, _, _ = env.step(action)
+            assert not terminated
+    env.close()

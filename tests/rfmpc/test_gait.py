@@ -519,7 +519,7 @@ def test_bad_schedule_arguments() -> None:
 def test_retimed_schedule_continues_every_leg_where_it_is():
     schedule = GaitSchedule(WALKING_TROT, 0.0)
     faster = GaitParams("faster", stance_s=0.2, swing_s=0.1, offsets=(0.0, 0.5, 0.5, 0.0))
-    for t in (0.37, 0.52, 1.234):
+    for t in (0.6, 0.77, 1.234):  # after the start-up stance (0.525 s)
         new = schedule.retimed(faster, t)
         np.testing.assert_array_equal(new.in_stance(t), schedule.in_stance(t))
         stance = schedule.in_stance(t)
@@ -541,3 +541,19 @@ def test_retimed_schedule_continues_every_leg_where_it_is():
 def test_retimed_into_stand_holds_every_leg_down():
     schedule = GaitSchedule(WALKING_TROT, 0.0)
     assert schedule.retimed(STAND, 0.4).in_stance(0.5).all()
+
+
+def test_retiming_waits_for_every_leg_to_have_lifted_off_once():
+    schedule = GaitSchedule(WALKING_TROT, 0.0)
+    end = schedule.startup_end_s
+    assert end == pytest.approx(0.5 * WALKING_TROT.period_s + WALKING_TROT.stance_s)
+    liftoffs = [t for t in np.arange(0.0, end + 0.01, 0.001) if not schedule.in_stance(t).all()]
+    assert liftoffs and schedule.in_stance(end - 0.002)[[1, 2]].all()  # FR, HL still waiting
+    with pytest.raises(ConfigError, match="first stance"):
+        schedule.retimed(WALKING_TROT, 0.04)
+    # just after start-up the diagonal pairs keep their half-period offset
+    retimed = schedule.retimed(GaitParams("slower", 0.33, 0.165, WALKING_TROT.offsets), end + 0.001)
+    pairs = retimed.params.offsets
+    assert abs(pairs[0] - pairs[3]) < 1e-9 and abs(pairs[1] - pairs[2]) < 1e-9
+    assert abs(((pairs[1] - pairs[0]) % 1.0) - 0.5) < 1e-3
+    assert schedule.retimed(STAND, 0.04).in_stance(0.1).all()  # standing still is always possible
