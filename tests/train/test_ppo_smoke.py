@@ -163,7 +163,8 @@ def test_smoke_training_learns(smoke):
 
 def test_same_seed_same_model_and_resume_continues(tmp_path):
     """Two tiny same-seed runs give identical weights; ``--resume`` continues to the new total."""
-    tiny = ["--timesteps", "128", "--n-steps", "64", "--batch-size", "32", "--checkpoint-every", "64"]
+    # 320 steps: one 250-step episode ends in the first run; the resumed run (a fresh episode) has 256
+    tiny = ["--timesteps", "320", "--n-steps", "64", "--batch-size", "32", "--checkpoint-every", "64"]
     for name in ("a", "b"):
         assert main([*tiny, "--seed", "5", "--out", str(tmp_path / name), "--verbose", "0"]) == 0
     a = PPO.load(tmp_path / "a" / MODEL_NAME, device="cpu").policy.state_dict()
@@ -171,15 +172,15 @@ def test_same_seed_same_model_and_resume_continues(tmp_path):
     assert all(np.array_equal(a[k].numpy(), b[k].numpy()) for k in a)
     rows_before = (tmp_path / "a" / "monitor" / "0.monitor.csv").read_text().splitlines()
     assert len(rows_before) > 2  # header lines and episodes
-    resume = str(tmp_path / "a" / "checkpoints" / "ppo_128_steps.zip")
-    args = ["--timesteps", "192", "--n-steps", "64", "--batch-size", "32", "--checkpoint-every", "0"]
+    resume = str(tmp_path / "a" / "checkpoints" / "ppo_320_steps.zip")
+    args = ["--timesteps", "576", "--n-steps", "64", "--batch-size", "32", "--checkpoint-every", "0"]
     assert main([*args, "--resume", resume, "--out", str(tmp_path / "a"), "--verbose", "0"]) == 0
     summary = json.loads((tmp_path / "a" / SUMMARY_NAME).read_text())
-    assert summary["timesteps"] == 192 and summary["timesteps_this_run"] == 64
+    assert summary["timesteps"] == 576 and summary["timesteps_this_run"] == 256
     rows_after = (tmp_path / "a" / "monitor" / "0.monitor.csv").read_text().splitlines()
     assert rows_after[: len(rows_before)] == rows_before  # appended, not overwritten
     assert len(rows_after) > len(rows_before)
-    assert (tmp_path / "a" / "progress_until_128.csv").exists() and (tmp_path / "a" / "progress.csv").exists()
+    assert (tmp_path / "a" / "progress_until_320.csv").exists() and (tmp_path / "a" / "progress.csv").exists()
 
 
 def test_config_rejects_minibatches_that_do_not_divide_the_rollout():
