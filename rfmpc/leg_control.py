@@ -1,32 +1,121 @@
-"""Joint torques from the MPC forces (stance) and the swing-foot plan (swing), paper Sec. IV-B.
+"""Joint torques from the MPC forces (stance) and the swing-foot plan (swing), paper Sec. IV-B, IV-D.
 
 Stance (paper IV-B): the leg pushes the ground with -u, so tau = -J(q)^T R^T u, u the MPC's
-world-frame ground-reaction force. Swing: a workspace PD on the foot, tau = J^T (K_p (p_d - p) +
-K_d (v_d - v)), in {B} (the feed-forward of eqs. 47-49 is negligible for legs under 2 % of the mass
-each and is left out). Every torque is clipped to the actuator limit and NaN never leaves.
+world-frame ground-reaction force (leg inertia neglected, as in the paper).
+
+Swing (paper IV-D, eqs. 47-49): the leg is a 3-link manipulator on a stationary base, its foot
+servoed in the body frame {B} by workspace inverse dynamics plus feedback:
+
+    a_fx   = a_d + K_p,ff (p_d - p) + K_d,ff (v_d - v)                       (48)
+    tau_ff = D(q) J^-1 (a_fx - Jdot(q, dq) dq) + h(q, dq)                    (47)
+    tau    = tau_ff + J^T (K_p,fb (p_d - p) + K_d,fb (v_d - v))              (49)
+
+with p = FK(q), v = J dq the foot relative to the CoM in {B}, D and h from
+:mod:`rfmpc.leg_dynamics` (RNEA, one call: D ddq + h = inverse_dynamics(q, dq, ddq)), gravity
+R^T g in {B}. Eq. 49 leaves the space of K_fb open; here it is a workspace stiffness and damping
+mapped by J^T. The desired motion comes in the world frame {S} and is expressed relative to the
+body:
+
+    p_d,B = R^T (p_d - p_com)
+    v_d,B = R^T (v_d - v_com) - omega_B x p_d,B      (exact: keeps the foot on its world path)
+    a_d,B = R^T a_d                                  (the paper's stationary base)
+
+The stationary base drops the body's own linear and angular acceleration and the rotating frame's
+centripetal and Coriolis terms from a_d,B and from h, the same simplification the paper makes for
+the leg dynamics. Without a leg model (``leg_inertia=None``) tau_ff = 0 and only the eq. 49
+feedback acts. J^-1 is a damped least-squares inverse, finite at the stretched-knee singularity.
+Every torque is clipped to the actuator limit and NaN never leaves: a swing leg with a non-finite
+input gets zero torque.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from rfmpc.errors import ConfigError
 from rfmpc.leg import foot_jacobian, foot_position_body
-from rfmpc.robot import ActuatorParams, RobotParams
+from rfmpc.leg_dynamics import LegInertia, inverse_dynamics
+from rfmpc.robot import GRAVITY_MPS2, ActuatorParams, RobotParams
+
+DAMPING_M = 1e-3
+"""lambda of the damped least-squares J^-1 = J^T (J J^T + lambda^2 I)^-1 [m/rad]."""
+
+_JDOT_STEP_RAD = 1e-5
+"""Length of the central difference of J along dq for Jdot dq [rad]."""
 
 
 @dataclass(frozen=True)
 class SwingGains:
-    """Workspace PD gains of the swing foot, per axis in {B} [N/m, N s/m]."""
+    """Gains of the swing-foot servo, per axis of {B}.
+
+    Attributes:
+        kp, kd: eq. 49 feedback, a workspace stiffness [N/m] and damping [N s/m].
+        kp_ff, kd_ff: eq. 48 gains inside the inverse-dynamics feed-forward [1/s^2, 1/s]
+            (unused without a leg model).
+    """
 
     kp: tuple[float, float, float] = (400.0, 400.0, 400.0)
     kd: tuple[float, float, float] = (8.0, 8.0, 8.0)
+    kp_ff: tuple[float, float, float] = (1600.0, 1600.0, 1600.0)
+    kd_ff: tuple[float, float, float] = (40.0, 40.0, 40.0)
 
     def __post_init__(self) -> None:
-        if min(self.kp) < 0.0 or min(self.kd) < 0.0:
-            raise ConfigError(f"SwingGains must be non-negative, got {self!r}")
+        gains = (self.kp, self.kd, self.kp_ff, self.kd_ff)
+        if any(len(g) != 3 or not np.isfinite(g).all() or min(g) < 0.0 for g in gains):
+            raise ConfigError(f"SwingGains must be three finite non-negative numbers each, got {self!r}")
+
+
+def jacobian_rate_product(leg: int, q: np.ndarray, dq: np.ndarray, robot: RobotParams) -> np.ndarray:
+    """(3,) Jdot(q, dq) dq in {B} [m/s^2]: the foot's acceleration at zero joint acceleration.
+
+    A central difference of :func:`rfmpc.leg.foot_jacobian` along dq (3,): exact to O(step^2).
+    """
+    speed = float(np.linalg.norm(dq))
+    if speed == 0.0:
+        return np.zeros(3)
+    step = _JDOT_STEP_RAD * dq / speed
+    jacobian_rate = (foot_jacobian(leg, q + step, robot) - foot_jacobian(leg, q - step, robot)) * (
+        speed / (2.0 * _JDOT_STEP_RAD)
+    )
+    return jacobian_rate @ dq
+
+
+def swing_leg_torques(
+    leg: int,
+    q: np.ndarray,
+    dq: np.ndarray,
+    p_des_body: np.ndarray,
+    v_des_body: np.ndarray,
+    a_des_body: np.ndarray,
+    robot: RobotParams,
+    gains: SwingGains,
+    inertia: LegInertia | None,
+    gravity_body: np.ndarray,
+) -> np.ndarray:
+    """(3,) eq. 49 torques [N m] of one swing leg, before clipping.
+
+    Args:
+        leg: 0..3 (FL, FR, HL, HR).
+        q, dq: (3,) the leg's joint angles [rad] and rates [rad/s].
+        p_des_body, v_des_body, a_des_body: (3,) desired foot (sphere centre) position relative to
+            the CoM [m], velocity [m/s] and acceleration [m/s^2] relative to the body, in {B}.
+        gains: the eq. 48 and 49 gains.
+        inertia: the leg's links for eq. 47; None leaves the feed-forward out.
+        gravity_body: (3,) gravitational acceleration in {B} [m/s^2].
+    """
+    jacobian = foot_jacobian(leg, q, robot)
+    position_error = p_des_body - foot_position_body(leg, q, robot)
+    velocity_error = v_des_body - jacobian @ dq
+    torques = jacobian.T @ (np.asarray(gains.kp) * position_error + np.asarray(gains.kd) * velocity_error)
+    if inertia is None:
+        return torques
+    feedback = np.asarray(gains.kp_ff) * position_error + np.asarray(gains.kd_ff) * velocity_error
+    rhs = a_des_body + feedback - jacobian_rate_product(leg, q, dq, robot)  # eq. 48, less Jdot dq
+    ddq = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + DAMPING_M**2 * np.eye(3), rhs)
+    return torques + inverse_dynamics(leg, q, dq, ddq, robot, inertia, gravity_body)
 
 
 def leg_torques(
@@ -42,29 +131,40 @@ def leg_torques(
     robot: RobotParams,
     actuators: ActuatorParams,
     gains: SwingGains,
+    swing_velocities_world: np.ndarray | None = None,
+    swing_accelerations_world: np.ndarray | None = None,
+    leg_inertia: Sequence[LegInertia] | None = None,
 ) -> np.ndarray:
-    """(12,) joint torques [N m] for the legs in ``stance`` (4,) and in swing.
+    """(12,) joint torques [N m] for the legs in ``stance`` (4,) and in swing, clipped and finite.
 
     Args:
-        q, dq: (12,) joint angles and rates.
-        R_world_from_body, omega_body, v_body_world, p_com_world: the measured body state.
-        forces_world: (4, 3) MPC ground-reaction forces (used on stance legs).
-        swing_feet_world: (4, 3) desired swing-foot positions in {S} (used on swing legs); the
-            desired swing-foot velocity is zero relative to the world.
+        q, dq: (12,) joint angles [rad] and rates [rad/s].
+        R_world_from_body, omega_body, v_body_world, p_com_world: the measured body state (omega
+            in {B}, the rest in {S}).
+        forces_world: (4, 3) MPC ground-reaction forces [N] (used on stance legs).
+        swing_feet_world: (4, 3) desired swing-foot (sphere centre) positions in {S} [m] (used on
+            swing legs).
+        swing_velocities_world, swing_accelerations_world: (4, 3) desired swing-foot velocity
+            [m/s] and acceleration [m/s^2] in {S}; None for zero (a foot held still in the world).
+        leg_inertia: the four legs' links for the eq. 47 feed-forward; None for feedback only.
     """
     torques = np.zeros(12)
     rotation_t = R_world_from_body.T
-    kp, kd = np.asarray(gains.kp), np.asarray(gains.kd)
+    velocities = np.zeros((4, 3)) if swing_velocities_world is None else swing_velocities_world
+    accelerations = np.zeros((4, 3)) if swing_accelerations_world is None else swing_accelerations_world
+    gravity_body = rotation_t @ np.array([0.0, 0.0, -GRAVITY_MPS2])
     for leg in range(4):
         joints = slice(3 * leg, 3 * leg + 3)
-        jacobian = foot_jacobian(leg, q[joints], robot)
         if stance[leg]:
-            torques[joints] = -jacobian.T @ (rotation_t @ forces_world[leg])
+            torques[joints] = -foot_jacobian(leg, q[joints], robot).T @ (rotation_t @ forces_world[leg])
             continue
-        foot_body = foot_position_body(leg, q[joints], robot)
-        target_body = rotation_t @ (swing_feet_world[leg] - p_com_world)
-        # foot velocity relative to the world, in {B}: body motion plus leg motion
-        foot_velocity = rotation_t @ v_body_world + np.cross(omega_body, foot_body) + jacobian @ dq[joints]
-        torques[joints] = jacobian.T @ (kp * (target_body - foot_body) - kd * foot_velocity)
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # non-finite in: zero out
+            p_des = rotation_t @ (swing_feet_world[leg] - p_com_world)
+            v_des = rotation_t @ (velocities[leg] - v_body_world) - np.cross(omega_body, p_des)
+            swing = swing_leg_torques(
+                leg, q[joints], dq[joints], p_des, v_des, rotation_t @ accelerations[leg], robot, gains,
+                None if leg_inertia is None else leg_inertia[leg], gravity_body,
+            )  # fmt: skip
+        torques[joints] = swing if np.isfinite(swing).all() else 0.0
     torques = np.nan_to_num(torques, nan=0.0, posinf=0.0, neginf=0.0)
     return np.clip(torques, -actuators.max_torque_Nm, actuators.max_torque_Nm)

@@ -4,12 +4,15 @@ One :class:`LocomotionController` drives any body it is given measured states of
 (:meth:`LocomotionController.update`) it samples the contact schedule over the horizon, asks its
 reference source for the horizon reference, runs the MPC and plans the swing feet toward the
 capture-point footholds (eq. 50); the SRB plant of the paper's studies takes those forces and feet
-directly. A jointed robot calls :meth:`LocomotionController.joint_torques` every servo step
-(measured body state and joints in, joint torques out), the same in PyBullet and on hardware.
+directly (swing feet sampled at the tick). A jointed robot calls
+:meth:`LocomotionController.joint_torques` every servo step (measured body state and joints in,
+joint torques out), the same in PyBullet and on hardware: there the swing curves are evaluated at
+every step and servoed by the workspace inverse dynamics of eqs. 47-49.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -20,11 +23,16 @@ from rfmpc.contact import KNEE_JOINTS
 from rfmpc.foothold import capture_point_footholds
 from rfmpc.leg import feet_world
 from rfmpc.leg_control import SwingGains, leg_torques
+from rfmpc.leg_dynamics import LegInertia
 from rfmpc.mpc import ConvexMPC, MPCResult
 from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference, pose_reference
 from rfmpc.robot import ActuatorParams, RobotParams
 from rfmpc.so3 import rot_y, rot_z
 from rfmpc.srb import BodyState
+from rfmpc.swing import swing_foot_state
+
+PHASE_RATE_STEP_S = 1e-6
+"""Finite-difference step for the swing phase rate ds/dt of any :class:`ContactPlan` [s]."""
 
 
 class ContactPlan(Protocol):
@@ -163,17 +171,6 @@ class BoundingReference:
         return HorizonReference(p, v, rotations, omega, forces, planar.contact)
 
 
-def swing_foot_position(liftoff: np.ndarray, target: np.ndarray, progress: np.ndarray, height_m: float):
-    """(K, 3) swing-foot positions: straight in x-y, a parabolic arc of apex ``height_m`` in z.
-
-    ``progress`` (K,) in [0, 1] is the swing phase (0 at lift-off, 1 at touchdown on ``target``).
-    """
-    s = np.clip(progress, 0.0, 1.0)[:, None]
-    position = liftoff + s * (target - liftoff)
-    position[:, 2] += 4.0 * height_m * s[:, 0] * (1.0 - s[:, 0])
-    return position
-
-
 @dataclass(frozen=True)
 class LocomotionCommand:
     """What the controller asks of the body for the next control period.
@@ -192,6 +189,14 @@ class LocomotionCommand:
 class LocomotionController:
     """Gait schedule, reference source and MPC in one loop (paper Sec. IV, Fig. 8).
 
+    Swing feet (paper Sec. IV-D): at every MPC tick each leg's foothold is the capture point of
+    eq. 50 plus :attr:`foothold_offsets_world`, with the shoulder moved ahead to where the
+    reference velocity and yaw rate take it at the leg's touchdown (so the foothold stays put
+    during a swing instead of sliding with the body; at touchdown it is eq. 50's). Between ticks
+    the swing curve of :mod:`rfmpc.swing` from the lift-off point to that foothold is evaluated
+    at the plan's swing phase, and its velocity and acceleration feed the swing servo of eqs.
+    47-49 (:func:`rfmpc.leg_control.leg_torques`).
+
     Args:
         mpc: an :class:`rfmpc.mpc.RFMPC` or :class:`rfmpc.eampc.EAMPC`.
         gait: the contact schedule (a gait, or an aperiodic phase sequence).
@@ -200,7 +205,15 @@ class LocomotionController:
         foothold_gain: k of eq. 50 (paper 0.5).
         swing_height_m: apex of the swing-foot arc [m].
         actuators: joint torque limits for :meth:`joint_torques`.
-        swing_gains: workspace PD of the swing feet for :meth:`joint_torques`.
+        swing_gains: the eq. 48 and 49 gains of the swing feet for :meth:`joint_torques`.
+        leg_inertia: the four legs' links (FL, FR, HL, HR) for the eq. 47 feed-forward of
+            :meth:`joint_torques` (:func:`envs.panther_urdf.leg_inertia` for Panther); None for
+            feedback only.
+        touchdown_depth_m: how far below the foothold the swing curve ends [m] (the authors'
+            code: 0.002), so that the foot meets the ground moving down.
+        footholds_in_mpc: give the MPC each swing leg's planned foothold, not its airborne foot,
+            as the lever arm r_i of the legs that land within the horizon (notes section 1.2: the
+            paper and the authors' code use the current feet). Off by default, as published.
     """
 
     def __init__(
@@ -213,6 +226,9 @@ class LocomotionController:
         swing_height_m: float = 0.06,
         actuators: ActuatorParams | None = None,
         swing_gains: SwingGains | None = None,
+        leg_inertia: Sequence[LegInertia] | None = None,
+        touchdown_depth_m: float = 0.002,
+        footholds_in_mpc: bool = False,
     ) -> None:
         self.mpc = mpc
         self.gait = gait
@@ -222,9 +238,14 @@ class LocomotionController:
         self.swing_height_m = swing_height_m
         self.actuators = ActuatorParams() if actuators is None else actuators
         self.swing_gains = SwingGains() if swing_gains is None else swing_gains
+        self.leg_inertia = None if leg_inertia is None else tuple(leg_inertia)
+        self.touchdown_depth_m = touchdown_depth_m
+        self.footholds_in_mpc = footholds_in_mpc
         self.foothold_offsets_world = np.zeros((4, 3))
         """(4, 3) offsets added to the capture-point footholds [m] (a policy's foothold residuals)."""
-        self._liftoff = robot.nominal_feet_world()
+        self._feet = robot.nominal_feet_world()
+        self._liftoff = self._feet.copy()
+        self._footholds = self._feet.copy()
         self._was_stance = np.ones(4, dtype=bool)
         self._next_mpc_s = -np.inf
         self._command: LocomotionCommand | None = None
@@ -234,31 +255,73 @@ class LocomotionController:
         """(4,) bool: which legs the schedule has in stance at ``t_s``."""
         return self.gait.in_stance(t_s)
 
+    def _observe_feet(self, stance: np.ndarray, p_feet_world: np.ndarray) -> None:
+        """Record the measured feet (4, 3) and the lift-off points of legs that just left stance."""
+        lifted = self._was_stance & ~stance
+        self._liftoff[lifted] = p_feet_world[lifted]
+        self._was_stance = stance.copy()
+        self._feet = p_feet_world.copy()
+
+    def _phase_rate(self, t_s: float, progress: np.ndarray) -> np.ndarray:
+        """(4,) ds/dt of the swing phase [1/s]: 1 / T_sw in swing, 0 in stance and on late legs.
+
+        The larger of a backward and a forward difference of ``gait.swing_progress`` (piecewise
+        linear in t): exact for any contact plan (periodic, retimed, event-based, aperiodic), also
+        right after lift-off and right before touchdown, where one of the two reaches into stance.
+        """
+        step = PHASE_RATE_STEP_S
+        backward = progress - self.gait.swing_progress(t_s - step)
+        forward = self.gait.swing_progress(t_s + step) - progress
+        return np.maximum(np.maximum(backward, forward), 0.0) / step
+
+    def swing_targets(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired foot ground-contact points at ``t_s`` in {S}: position [m], velocity [m/s] and
+        acceleration [m/s^2], each (4, 3).
+
+        Swing legs follow their swing curve toward the foothold of the latest MPC tick (late legs of
+        an event-based plan reach ``late_depth_m`` below it); stance legs keep the latest measured
+        feet, at rest.
+        """
+        progress = self.gait.swing_progress(t_s)
+        position, velocity, acceleration = swing_foot_state(
+            self._liftoff, self._footholds, progress, self._phase_rate(t_s, progress), self.swing_height_m,
+            self.touchdown_depth_m,
+        )  # fmt: skip
+        late_legs = getattr(self.gait, "late_legs", None)  # event-based gaits: reach for the ground
+        if late_legs is not None:
+            position[late_legs(t_s), 2] -= self.gait.late_depth_m
+        stance = self.gait.in_stance(t_s)
+        position[stance] = self._feet[stance]
+        velocity[stance] = 0.0
+        acceleration[stance] = 0.0
+        return position, velocity, acceleration
+
+    def _plan_footholds(self, t_s: float, state: BodyState, reference: HorizonReference) -> None:
+        """Eq. 50 footholds of all legs, shoulders moved ahead to the legs' touchdown times."""
+        footholds = capture_point_footholds(
+            state, reference.v_com_world[0], self.gait.stance_duration_s, self.robot, self.foothold_gain
+        )
+        progress = self.gait.swing_progress(t_s)
+        rate = self._phase_rate(t_s, progress)
+        to_touchdown = np.divide(1.0 - progress, rate, out=np.zeros(4), where=rate > 0.0)
+        rotation = state.R_world_from_body
+        shoulders = self.robot.shoulder_positions_body @ rotation.T
+        v_shoulders = reference.v_com_world[0] + np.cross(rotation @ reference.omega_body[0], shoulders)
+        footholds[:, :2] += to_touchdown[:, None] * v_shoulders[:, :2]
+        self._footholds = footholds + self.foothold_offsets_world
+
     def update(self, t_s: float, state: BodyState, p_feet_world: np.ndarray) -> LocomotionCommand:
         """One control tick at ``t_s`` from the measured body state and feet (4, 3)."""
         config = self.mpc.config
         contact = self.gait.contact_schedule(t_s, config.horizon, config.dt_pred_s)
         reference = self.reference.horizon(t_s, contact, config.dt_pred_s, state, p_feet_world)
-        result = self.mpc.update(state, p_feet_world, reference)
-        stance = contact[0]
-        lifted = self._was_stance & ~stance
-        self._liftoff[lifted] = p_feet_world[lifted]
-        self._was_stance = stance
-        feet = p_feet_world.copy()
-        swing = ~stance
-        if swing.any():
-            targets = capture_point_footholds(
-                state, reference.v_com_world[0], self.gait.stance_duration_s, self.robot, self.foothold_gain
-            )
-            targets += self.foothold_offsets_world
-            progress = self.gait.swing_progress(t_s)[swing]
-            feet[swing] = swing_foot_position(
-                self._liftoff[swing], targets[swing], progress, self.swing_height_m
-            )
-            late_legs = getattr(self.gait, "late_legs", None)  # event-based gaits: reach for the ground
-            if late_legs is not None:
-                feet[late_legs(t_s), 2] -= self.gait.late_depth_m
-        self._command = LocomotionCommand(result, feet, reference)
+        self._observe_feet(contact[0], p_feet_world)
+        self._plan_footholds(t_s, state, reference)
+        feet = p_feet_world
+        if self.footholds_in_mpc:
+            feet = np.where(contact[0][:, None], p_feet_world, self._footholds)
+        result = self.mpc.update(state, feet, reference)
+        self._command = LocomotionCommand(result, self.swing_targets(t_s)[0], reference)
         return self._command
 
     @property
@@ -269,22 +332,26 @@ class LocomotionController:
     def joint_torques(self, t_s: float, body: BodyState, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """(12,) joint torques for a robot measuring ``body``, joint angles and rates (12,) at ``t_s``.
 
-        Runs the MPC at ``config.rate_hz`` (the first call runs it), and every call maps the latest
-        forces to stance-leg torques and servoes the swing feet (:func:`rfmpc.leg_control.leg_torques`).
-        Feet come from the leg kinematics, as on the real robot.
+        Runs the MPC at ``config.rate_hz`` (the first call runs it); every call maps the latest
+        forces to stance-leg torques and servoes the swing feet along their curves evaluated at
+        ``t_s`` (eqs. 47-49, :func:`rfmpc.leg_control.leg_torques`). Feet come from the leg
+        kinematics, as on the real robot.
         """
         observe = getattr(self.gait, "observe", None)
         if observe is not None and self._last_torques is not None:
             observe(t_s, dq[KNEE_JOINTS], self._last_torques[KNEE_JOINTS])
+        feet = feet_world(body.p_com_world, body.R_world_from_body, q, self.robot)
+        stance = self.gait.in_stance(t_s)
+        self._observe_feet(stance, feet)
         if t_s >= self._next_mpc_s - 1e-9:
-            self.update(t_s, body, feet_world(body.p_com_world, body.R_world_from_body, q, self.robot))
+            self.update(t_s, body, feet)
             period = 1.0 / self.mpc.config.rate_hz
             self._next_mpc_s = t_s + period if np.isinf(self._next_mpc_s) else self._next_mpc_s + period
-        command = self._command
-        targets = command.swing_feet_world.copy()
-        targets[:, 2] += self.robot.foot_radius_m  # the servo tracks the foot sphere centre
+        position, velocity, acceleration = self.swing_targets(t_s)
+        position[:, 2] += self.robot.foot_radius_m  # the servo tracks the foot sphere centre
         self._last_torques = leg_torques(
-            q, dq, body.R_world_from_body, body.omega_body, body.v_com_world, self.gait.in_stance(t_s),
-            command.mpc.forces_world, targets, body.p_com_world, self.robot, self.actuators, self.swing_gains,
+            q, dq, body.R_world_from_body, body.omega_body, body.v_com_world, stance,
+            self._command.mpc.forces_world, position, body.p_com_world, self.robot, self.actuators,
+            self.swing_gains, velocity, acceleration, self.leg_inertia,
         )  # fmt: skip
         return self._last_torques

@@ -1,0 +1,83 @@
+"""Swing-foot trajectories (paper Sec. IV-D): from lift-off to the foothold of eq. 50.
+
+Each swing is one degree-5 Bezier curve in the swing phase s in [0, 1] (:mod:`rfmpc.bezier`), in the
+world frame {S}, with the control points
+
+    x, y:  p0, p0, p0, p1, p1, p1                        (a minimum-jerk step p0 -> p1)
+    z:     z0, z0, z0 + c h, z1 + c h, z1, z1 - d         (c = 1.6: apex h above the chord for d = 0)
+
+from the lift-off point p0 to the foothold p1, apex height h and touchdown depth d. The x-y motion
+starts and ends at rest with zero acceleration: the foot leaves and meets the ground without
+sliding. The z profile is the authors' code's (notes section 4.2: control points 0, 0, c h, c h,
+0, -0.002): the foot lifts off with zero vertical velocity and, for d > 0, arrives moving down at
+5 d / T_sw, ending d below the ground so that contact is made on time. Position, velocity and
+acceleration are analytic: with the phase rate s_dot = 1 / T_sw, v = p'(s) s_dot and
+a = p''(s) s_dot^2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rfmpc.bezier import bernstein_basis
+from rfmpc.errors import ConfigError, ShapeError
+
+APEX_FACTOR = 1.6
+"""c: the bump 0, 0, c, c, 0, 0 peaks at 0.625 c at s = 1/2, so c = 1.6 puts the apex at h."""
+
+
+def swing_control_points(
+    liftoff_world: np.ndarray, foothold_world: np.ndarray, height_m: float, touchdown_depth_m: float = 0.0
+) -> np.ndarray:
+    """(K, 6, 3) Bezier control points of K swings in {S} [m].
+
+    Args:
+        liftoff_world: (K, 3) foot positions at lift-off [m].
+        foothold_world: (K, 3) footholds (touchdown points) [m].
+        height_m: apex of the arc above the lift-off-to-foothold chord [m], >= 0.
+        touchdown_depth_m: how far below the foothold the curve ends [m], >= 0.
+    """
+    p0 = np.asarray(liftoff_world, dtype=float)
+    p1 = np.asarray(foothold_world, dtype=float)
+    if p0.ndim != 2 or p0.shape[1] != 3 or p1.shape != p0.shape:
+        raise ShapeError(f"lift-off and foothold must both be (K, 3), got {p0.shape} and {p1.shape}")
+    for name, value in (("height_m", height_m), ("touchdown_depth_m", touchdown_depth_m)):
+        if not (np.isfinite(value) and value >= 0.0):
+            raise ConfigError(f"{name} must be finite and >= 0, got {value!r}")
+    points = np.stack([p0, p0, p0, p1, p1, p1], axis=1)
+    bump = APEX_FACTOR * height_m
+    points[:, 2, 2] += bump
+    points[:, 3, 2] += bump
+    points[:, 5, 2] -= touchdown_depth_m
+    return points
+
+
+def swing_foot_state(
+    liftoff_world: np.ndarray,
+    foothold_world: np.ndarray,
+    progress: np.ndarray,
+    phase_rate_hz: np.ndarray,
+    height_m: float,
+    touchdown_depth_m: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Desired position, velocity and acceleration of K swing feet in {S}.
+
+    Args:
+        liftoff_world, foothold_world, height_m, touchdown_depth_m: as in :func:`swing_control_points`.
+        progress: (K,) swing phase s, clipped to [0, 1] (0 at lift-off, 1 at touchdown).
+        phase_rate_hz: (K,) ds/dt = 1 / T_sw [1/s]; 0 holds the foot still on its curve.
+
+    Returns:
+        (p [m], v [m/s], a [m/s^2]), each (K, 3).
+    """
+    points = swing_control_points(liftoff_world, foothold_world, height_m, touchdown_depth_m)
+    s = np.clip(np.asarray(progress, dtype=float), 0.0, 1.0)
+    rate = np.asarray(phase_rate_hz, dtype=float)
+    if s.shape != points.shape[:1] or rate.shape != s.shape:
+        raise ShapeError(f"progress, phase_rate_hz must be ({points.shape[0]},), got {s.shape}, {rate.shape}")
+    first = 5.0 * np.diff(points, axis=1)  # d/ds control points, (K, 5, 3)
+    second = 4.0 * np.diff(first, axis=1)  # d^2/ds^2 control points, (K, 4, 3)
+    position = np.einsum("kj,kjd->kd", bernstein_basis(5, s), points)
+    velocity = np.einsum("kj,kjd->kd", bernstein_basis(4, s), first) * rate[:, None]
+    acceleration = np.einsum("kj,kjd->kd", bernstein_basis(3, s), second) * (rate * rate)[:, None]
+    return position, velocity, acceleration
