@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rfmpc import so3
 from rfmpc.leg import SIDE
 from rfmpc.robot import RobotParams
 from rfmpc.so3 import rot_x, rot_y
@@ -62,10 +63,10 @@ def inverse_dynamics(
         to_child = rotations[i].T
         joint_rate = _AXES[i] * dq[i]
         accel = to_child @ (
-            accel + np.cross(alpha, offsets[i]) + np.cross(omega, np.cross(omega, offsets[i]))
+            accel + so3.cross(alpha, offsets[i]) + so3.cross(omega, so3.cross(omega, offsets[i]))
         )
         omega_parent = to_child @ omega
-        alpha = to_child @ alpha + _AXES[i] * ddq[i] + np.cross(omega_parent, joint_rate)
+        alpha = to_child @ alpha + _AXES[i] * ddq[i] + so3.cross(omega_parent, joint_rate)
         omega = omega_parent + joint_rate
         kinematics.append((omega, alpha, accel))
     torques = np.zeros(3)
@@ -73,17 +74,17 @@ def inverse_dynamics(
     for i in (2, 1, 0):
         omega, alpha, accel = kinematics[i]
         com, mass, link_inertia = inertia.coms[i], inertia.masses[i], inertia.inertias[i]
-        accel_com = accel + np.cross(alpha, com) + np.cross(omega, np.cross(omega, com))
+        accel_com = accel + so3.cross(alpha, com) + so3.cross(omega, so3.cross(omega, com))
         if i < 2:
             child_force = rotations[i + 1] @ force
-            moment = rotations[i + 1] @ moment + np.cross(offsets[i + 1], child_force)
+            moment = rotations[i + 1] @ moment + so3.cross(offsets[i + 1], child_force)
             force = child_force
         force = force + mass * accel_com
         moment = (
             moment
             + link_inertia @ alpha
-            + np.cross(omega, link_inertia @ omega)
-            + np.cross(com, mass * accel_com)
+            + so3.cross(omega, link_inertia @ omega)
+            + so3.cross(com, mass * accel_com)
         )
         torques[i] = moment @ _AXES[i]
     return torques

@@ -36,6 +36,11 @@ def hat(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for (3,) arrays: hat(a) b, without np.cross's overhead (several times slower on 3-vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def vee(m: np.ndarray) -> np.ndarray:
     """(3, 3) skew-symmetric matrix -> (3,) vector; inverse of :func:`hat`."""
     return np.array([m[2, 1], m[0, 2], m[1, 0]])

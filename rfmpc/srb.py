@@ -89,11 +89,6 @@ def srb_accelerations(
     return p_ddot, omega_dot
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for (3,) arrays (np.cross costs ten times more on such small inputs)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
 def rk4_step(
     state: BodyState,
     forces_world: np.ndarray,
@@ -119,12 +114,12 @@ def rk4_step(
 
     def derivative(p, theta, omega):
         rotation = r0 @ so3.exp(theta)
-        torque = torque_feet - _cross(p, feet_force)
+        torque = torque_feet - so3.cross(p, feet_force)
         if external is not None:
-            torque = torque + _cross(rotation @ external.point_body, external.force_world)
-        omega_dot = (rotation.T @ torque - _cross(omega, inertia * omega)) / inertia
-        twist = _cross(theta, omega)
-        theta_dot = omega + 0.5 * twist + _cross(theta, twist) / 12.0
+            torque = torque + so3.cross(rotation @ external.point_body, external.force_world)
+        omega_dot = (rotation.T @ torque - so3.cross(omega, inertia * omega)) / inertia
+        twist = so3.cross(theta, omega)
+        theta_dot = omega + 0.5 * twist + so3.cross(theta, twist) / 12.0
         return theta_dot, omega_dot
 
     p0, v0, w0 = state.p_com_world, state.v_com_world, state.omega_body

@@ -81,3 +81,11 @@ def test_elementary_rotations_match_exp():
         np.testing.assert_allclose(so3.rot_x(angle), so3.exp(np.array([angle, 0.0, 0.0])), atol=1e-14)
         np.testing.assert_allclose(so3.rot_y(angle), so3.exp(np.array([0.0, angle, 0.0])), atol=1e-14)
         np.testing.assert_allclose(so3.rot_z(angle), so3.exp(np.array([0.0, 0.0, angle])), atol=1e-14)
+
+
+def test_cross_equals_numpy_cross_and_hat():
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        np.testing.assert_allclose(so3.cross(a, b), np.cross(a, b), atol=1e-15)
+        np.testing.assert_allclose(so3.cross(a, b), so3.hat(a) @ b, atol=1e-15)
