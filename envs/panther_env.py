@@ -47,7 +47,7 @@ from gymnasium import spaces
 
 from envs.disturbance import Push
 from envs.imu import SimulatedImu
-from envs.panther_urdf import LegMassModel
+from envs.panther_urdf import LegMassModel, leg_inertia
 from envs.rocking import RockingMotion
 from envs.srb_sim import SRBSimulator
 from rfmpc import so3
@@ -76,7 +76,10 @@ from rfmpc.timing import LoopTiming
 ACTION_SIZE = 17
 OBSERVATION_SIZE = 68
 PHYSICS_DT_S = 0.001
-FOOTHOLD_GAIN = 0.8  # the authors' code's variant of eq. 50 (docs/paper-results.md)
+FOOTHOLD_GAIN = {"pybullet": 0.4, "srb": 0.5}
+"""k of eq. 50 per backend: the paper's 0.5 on the SRB plant (as in experiments.trot); 0.4 on PyBullet,
+where with feet that land where they are sent (the eq. 47-49 swing control) the authors' 0.8
+pitched the trot to 0.055 rad, 0.5 to 0.0096 rad and 0.4 gave 0.0087 rad (measured)."""
 DURATION_RANGE, PHASE_RANGE, FOOTHOLD_RANGE_M = 0.3, 0.05, 0.05
 VELOCITY_RANGE_MPS, HEIGHT_RANGE_M, PITCH_RANGE_RAD = 0.3, 0.03, 0.15
 # Observation bounds: entries are clipped to these (physical limits well beyond normal motion).
@@ -229,12 +232,15 @@ class PantherEnv(gymnasium.Env):
         if self.contact_detection == "observer" and not self.gait_params.always_stance:
             observer = KneeMomentumObserver(LegMassModel().knee_inertia(), 100.0, PHYSICS_DT_S)
             contact_plan = EventBasedGait(self._gait, observer, **EVENT_GAIT_SETTINGS)
+        pybullet = self.backend == "pybullet"
         self._controller = LocomotionController(
             RFMPC(self.mpc_config, solver=self.qp_solver),
             contact_plan,
             self._reference,
             PANTHER,
-            FOOTHOLD_GAIN,
+            FOOTHOLD_GAIN[self.backend],
+            leg_inertia=tuple(leg_inertia(leg) for leg in range(4)) if pybullet else None,
+            footholds_in_mpc=pybullet,
         )
         if self.backend == "pybullet":
             self._reset_pybullet(height)

@@ -2,9 +2,11 @@
 
 Table II "Sim. TrotWalk" (T_st 0.3 s, T_sw 0.15 s, N = 6, T_pred 0.08 s, MPC at 100 Hz); the
 reference ramps at 0.5 m/s^2 to the command (default 0.5 m/s forward) with eq. 46 forces; swing
-feet land on the capture-point footholds of the authors' code's variant of eq. 50 (feed-forward
-gain 0.8 instead of the paper's 0.5, 0.15 m clip; with 0.5 the pitch error settled at 0.018 rad
-instead of 0.008 rad, measured). The paper's claim: after the ramp
+feet land on the capture-point footholds of eq. 50 with the paper's gain k = 0.5 (0.15 m clip, as
+in the authors' code). The authors' code has k = 0.8, which helped while our swing feet landed
+short of their targets; with swing curves that land on them (rfmpc.swing) k = 0.8 overshoots
+(0.107 m/s, 0.024 rad), k = 0.5 gives 0.059 m/s, 0.016 rad and k = 0.6 0.064 m/s, 0.012 rad
+(measured). The paper's claim: after the ramp
 the velocity stays within +-0.1 m/s of the reference and the orientation within +-0.02 rad.
 """
 
@@ -29,7 +31,7 @@ from rfmpc.srb import BodyState
 
 CONTROL_DT_S = 1.0 / SIM_TROT_WALK.rate_hz
 ACCEL_MPS2 = 0.5
-FOOTHOLD_GAIN = 0.8  # the authors' code (notes section 0, item 10)
+FOOTHOLD_GAIN = 0.5  # the paper's k of eq. 50 (the authors' code: 0.8, notes section 0, item 10)
 
 
 def simulate(command: PlanarCommand, duration_s: float) -> Rollout:
