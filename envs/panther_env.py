@@ -98,7 +98,9 @@ _OBSERVATION_BOUNDS = np.concatenate(
 ).astype(np.float32)
 TASKS = ("trot", "bound", "pose", "balance")
 BOUND_TIMING = GaitParams("bound", stance_s=0.1, swing_s=0.16, offsets=(0.0, 0.0, 0.5, 0.5))
-"""Table II Sim. Bound timing (front pair, then hind pair, flights of 30 ms)."""
+"""Table II Sim. Bound timing (front pair, then hind pair, flights of 30 ms). The env fades the bound
+in over one period from the stand (``BoundingReference.startup_s``): from rest the full cycle had
+the body 0.155 rad off its pitch reference in the first 0.1 s, faded in 0.067 rad (PyBullet, measured)."""
 BACKENDS = ("pybullet", "srb")
 PLATFORM_TOP_M = 0.06
 """Height of the balance platform's surface when level [m]."""
@@ -267,7 +269,9 @@ class PantherEnv(gymnasium.Env):
             return RampReference(self._ramp)
         if self.task == "bound":
             plan = BoundingPlan.from_timing(BOUND_TIMING.stance_s, BOUND_TIMING.swing_s, PANTHER)
-            reference = BoundingReference(plan, PANTHER, PlanarCommand(*self.command), accel_mps2=1.0)
+            reference = BoundingReference(
+                plan, PANTHER, PlanarCommand(*self.command), accel_mps2=1.0, startup_s=BOUND_TIMING.period_s
+            )
             self._ramp = reference.ramp
             return reference
         dz, pitch, yaw = self.command

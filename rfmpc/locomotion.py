@@ -20,6 +20,7 @@ import numpy as np
 
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.contact import KNEE_JOINTS
+from rfmpc.errors import ConfigError
 from rfmpc.foothold import capture_point_footholds
 from rfmpc.leg import feet_world
 from rfmpc.leg_control import SwingGains, leg_torques
@@ -135,6 +136,12 @@ class BoundingReference:
     with the front stance at ``t0_s``; x and y follow a constant-acceleration ramp (the authors' code
     hard-codes 1 m/s^2); per-leg forces are the plan's pair wrench split over the stance feet as in
     the code, using the current CoM and feet.
+
+    ``startup_s`` > 0 fades the bound in from a stand: the pitch and the height's deviation from
+    the nominal height are scaled by s = min(1, (t - t0) / startup_s) (their rates accordingly),
+    and the forces go from the weight shared over the stance legs (1 - s) to the plan's (s), so the
+    first ticks neither ask for the cycle's pitch rate from rest nor load the front pair alone
+    while all four feet stand. 0 (the paper's studies) starts on the full cycle.
     """
 
     def __init__(
@@ -144,10 +151,23 @@ class BoundingReference:
         command: PlanarCommand,
         accel_mps2: float = 1.0,
         t0_s=0.0,
+        startup_s: float = 0.0,
     ) -> None:
+        if not startup_s >= 0.0:
+            raise ConfigError(f"startup_s must be >= 0, got {startup_s}")
         self.plan = plan
         self.t0_s = float(t0_s)
+        self.startup_s = float(startup_s)
+        self.nominal_height_m = robot.nominal_height_m
         self.ramp = VelocityRampReference(robot, command, t0_s=t0_s, accel_mps2=accel_mps2)
+
+    def _fade(self, cycle_times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n,) envelope in [0, 1] and its rate [1/s] at times since ``t0_s``."""
+        if self.startup_s == 0.0:
+            return np.ones_like(cycle_times), np.zeros_like(cycle_times)
+        fraction = cycle_times / self.startup_s
+        rising = (fraction >= 0.0) & (fraction < 1.0)
+        return np.clip(fraction, 0.0, 1.0), np.where(rising, 1.0 / self.startup_s, 0.0)
 
     def horizon(
         self, t_s: float, contact: np.ndarray, dt_pred_s: float, state: BodyState, p_feet_world: np.ndarray
@@ -158,6 +178,10 @@ class BoundingReference:
         cycle_times = t_s - self.t0_s + dt_pred_s * np.arange(n + 1)
         z, z_dot = self.plan.vertical(cycle_times)
         pitch, pitch_rate = self.plan.pitch(cycle_times)
+        fade, fade_rate = self._fade(cycle_times)
+        z_dot = fade * z_dot + fade_rate * (z - self.nominal_height_m)
+        z = self.nominal_height_m + fade * (z - self.nominal_height_m)
+        pitch, pitch_rate = fade * pitch, fade * pitch_rate + fade_rate * pitch
         p = planar.p_com_world.copy()
         v = planar.v_com_world.copy()
         p[:, 2], v[:, 2] = z, z_dot
@@ -168,6 +192,9 @@ class BoundingReference:
         forces = self.plan.leg_forces(
             cycle_times[:-1], state.p_com_world[0], p_feet_world[:, 0], com_height_m=z[:-1]
         )
+        if self.startup_s > 0.0:  # from the weight shared over the stance legs to the plan's forces
+            share = fade[:-1, None, None]
+            forces = share * forces + (1.0 - share) * planar.forces_world
         return HorizonReference(p, v, rotations, omega, forces, planar.contact)
 
 
