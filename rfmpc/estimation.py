@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rfmpc import so3
 from rfmpc.errors import ConfigError
 from rfmpc.leg import feet_jacobian, feet_position_body
 from rfmpc.robot import RobotParams
@@ -86,15 +87,8 @@ class ComplementaryFilter:
             legs = np.flatnonzero(stance)
             feet = feet_body[legs]
             leg_rates = np.einsum("lij,lj->li", feet_jacobian(q, self.robot)[legs], dq.reshape(4, 3)[legs])
-            omega_cross_r = np.stack(
-                [
-                    omega[1] * feet[:, 2] - omega[2] * feet[:, 1],
-                    omega[2] * feet[:, 0] - omega[0] * feet[:, 2],
-                    omega[0] * feet[:, 1] - omega[1] * feet[:, 0],
-                ],
-                axis=1,
-            )
-            v_enc = -rotation @ (omega_cross_r + leg_rates).mean(axis=0)
+            # mean over the stance feet of omega x r + J dq (the cross product is linear in r)
+            v_enc = -rotation @ (so3.cross(omega, feet.mean(axis=0)) + leg_rates.mean(axis=0))
             p_enc = (self._anchors[legs] - feet @ rotation.T).mean(axis=0)
             acceleration = acceleration - self.velocity_gain * (self.v - v_enc)
             position_rate = self.v - self.position_gain * (self.p - p_enc)

@@ -70,7 +70,11 @@ def feet_position_body(q: np.ndarray, robot: RobotParams) -> np.ndarray:
     z = -l1 * np.cos(q_hip) - l2 * np.cos(q_hip + q_knee)
     y = SIDE * robot.abad_offset_m
     c, s = np.cos(q_abad), np.sin(q_abad)
-    return robot.hip_positions_body + np.stack([x, c * y - s * z, s * y + c * z], axis=1)
+    feet = robot.hip_positions_body.copy()
+    feet[:, 0] += x
+    feet[:, 1] += c * y - s * z
+    feet[:, 2] += s * y + c * z
+    return feet
 
 
 def feet_jacobian(q: np.ndarray, robot: RobotParams) -> np.ndarray:
@@ -85,10 +89,10 @@ def feet_jacobian(q: np.ndarray, robot: RobotParams) -> np.ndarray:
     dx_dhip, dx_dknee = z, -l2 * cos_sum
     dz_dhip, dz_dknee = l1 * sin_hip + l2 * sin_sum, l2 * sin_sum
     c, s = np.cos(q_abad), np.sin(q_abad)
-    jacobian = np.empty((4, 3, 3))
-    jacobian[:, 0] = np.stack([np.zeros(4), dx_dhip, dx_dknee], axis=1)
-    jacobian[:, 1] = np.stack([-s * y - c * z, -s * dz_dhip, -s * dz_dknee], axis=1)
-    jacobian[:, 2] = np.stack([c * y - s * z, c * dz_dhip, c * dz_dknee], axis=1)
+    jacobian = np.zeros((4, 3, 3))
+    jacobian[:, 0, 1], jacobian[:, 0, 2] = dx_dhip, dx_dknee
+    jacobian[:, 1, 0], jacobian[:, 1, 1], jacobian[:, 1, 2] = -s * y - c * z, -s * dz_dhip, -s * dz_dknee
+    jacobian[:, 2, 0], jacobian[:, 2, 1], jacobian[:, 2, 2] = c * y - s * z, c * dz_dhip, c * dz_dknee
     return jacobian
 
 

@@ -30,11 +30,14 @@ input gets zero torque.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from rfmpc import so3
 from rfmpc.errors import ConfigError
 from rfmpc.leg import foot_jacobian, foot_position_body
 from rfmpc.leg_dynamics import LegInertia, inverse_dynamics
@@ -42,6 +45,8 @@ from rfmpc.robot import GRAVITY_MPS2, ActuatorParams, RobotParams
 
 DAMPING_M = 1e-3
 """lambda of the damped least-squares J^-1 = J^T (J J^T + lambda^2 I)^-1 [m/rad]."""
+
+_DAMPING_SQUARED = DAMPING_M**2 * np.eye(3)
 
 _JDOT_STEP_RAD = 1e-5
 """Length of the central difference of J along dq for Jdot dq [rad]."""
@@ -62,6 +67,11 @@ class SwingGains:
     kp_ff: tuple[float, float, float] = (1600.0, 1600.0, 1600.0)
     kd_ff: tuple[float, float, float] = (40.0, 40.0, 40.0)
 
+    @cached_property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(kp, kd, kp_ff, kd_ff) as (3,) arrays."""
+        return tuple(np.asarray(g, dtype=float) for g in (self.kp, self.kd, self.kp_ff, self.kd_ff))
+
     def __post_init__(self) -> None:
         gains = (self.kp, self.kd, self.kp_ff, self.kd_ff)
         if any(len(g) != 3 or not np.isfinite(g).all() or min(g) < 0.0 for g in gains):
@@ -73,7 +83,7 @@ def jacobian_rate_product(leg: int, q: np.ndarray, dq: np.ndarray, robot: RobotP
 
     A central difference of :func:`rfmpc.leg.foot_jacobian` along dq (3,): exact to O(step^2).
     """
-    speed = float(np.linalg.norm(dq))
+    speed = math.sqrt(float(dq @ dq))
     if speed == 0.0:
         return np.zeros(3)
     step = _JDOT_STEP_RAD * dq / speed
@@ -109,12 +119,13 @@ def swing_leg_torques(
     jacobian = foot_jacobian(leg, q, robot)
     position_error = p_des_body - foot_position_body(leg, q, robot)
     velocity_error = v_des_body - jacobian @ dq
-    torques = jacobian.T @ (np.asarray(gains.kp) * position_error + np.asarray(gains.kd) * velocity_error)
+    kp, kd, kp_ff, kd_ff = gains.arrays
+    torques = jacobian.T @ (kp * position_error + kd * velocity_error)
     if inertia is None:
         return torques
-    feedback = np.asarray(gains.kp_ff) * position_error + np.asarray(gains.kd_ff) * velocity_error
+    feedback = kp_ff * position_error + kd_ff * velocity_error
     rhs = a_des_body + feedback - jacobian_rate_product(leg, q, dq, robot)  # eq. 48, less Jdot dq
-    ddq = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + DAMPING_M**2 * np.eye(3), rhs)
+    ddq = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + _DAMPING_SQUARED, rhs)
     return torques + inverse_dynamics(leg, q, dq, ddq, robot, inertia, gravity_body)
 
 
@@ -160,11 +171,11 @@ def leg_torques(
             continue
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # non-finite in: zero out
             p_des = rotation_t @ (swing_feet_world[leg] - p_com_world)
-            v_des = rotation_t @ (velocities[leg] - v_body_world) - np.cross(omega_body, p_des)
+            v_des = rotation_t @ (velocities[leg] - v_body_world) - so3.cross(omega_body, p_des)
             swing = swing_leg_torques(
                 leg, q[joints], dq[joints], p_des, v_des, rotation_t @ accelerations[leg], robot, gains,
                 None if leg_inertia is None else leg_inertia[leg], gravity_body,
             )  # fmt: skip
         torques[joints] = swing if np.isfinite(swing).all() else 0.0
-    torques = np.nan_to_num(torques, nan=0.0, posinf=0.0, neginf=0.0)
-    return np.clip(torques, -actuators.max_torque_Nm, actuators.max_torque_Nm)
+    limit = actuators.max_torque_Nm
+    return np.minimum(np.maximum(np.where(np.isfinite(torques), torques, 0.0), -limit), limit)

@@ -131,21 +131,29 @@ class VelocityRampReference:
         return velocity, yaw_rate
 
     def _integrate(self, duration: float, intervals: int):
-        """Trapezoidal integration on a <= 1 ms grid aligned with ``intervals`` equal sample intervals
-        of [0, duration]; (xy, yaw, v_world, yaw_rate, v_heading) at the intervals + 1 sample times."""
-        per_interval = max(1, int(np.ceil(duration / (intervals * _SUBSTEP_S) - 1e-9)))
-        grid = np.linspace(0.0, duration, intervals * per_interval + 1)
+        """(xy, yaw, v_world, yaw_rate, v_heading) at the ``intervals`` + 1 equally spaced times of
+        [0, duration]: trapezoidal integration, exact without turning, else on a <= 1 ms grid."""
+        samples_at = np.linspace(0.0, duration, intervals + 1)
+        if self._yaw_rate == 0.0 and self.command.yaw_rate == 0.0:
+            # No turning: the velocity is piecewise linear in time with one kink (the ramp's end),
+            # so the trapezoidal rule on the sample times plus the kink is exact.
+            gap = np.hypot(self.command.vx - self._v_heading[0], self.command.vy - self._v_heading[1])
+            kink = gap / self._accel
+            grid = np.union1d(samples_at, [kink]) if 0.0 < kink < duration else samples_at
+        else:
+            per_interval = max(1, int(np.ceil(duration / (intervals * _SUBSTEP_S) - 1e-9)))
+            grid = np.linspace(0.0, duration, intervals * per_interval + 1)
         velocity, yaw_rate = self._profile(grid)
-        step = duration / (intervals * per_interval)
+        step = np.diff(grid)
         yaw = self._yaw + np.concatenate(([0.0], np.cumsum(0.5 * step * (yaw_rate[1:] + yaw_rate[:-1]))))
         c, s = np.cos(yaw), np.sin(yaw)
         v_world = np.stack(
             [c * velocity[:, 0] - s * velocity[:, 1], s * velocity[:, 0] + c * velocity[:, 1]], 1
         )
         xy = self._xy + np.concatenate(
-            (np.zeros((1, 2)), np.cumsum(0.5 * step * (v_world[1:] + v_world[:-1]), axis=0))
+            (np.zeros((1, 2)), np.cumsum(0.5 * step[:, None] * (v_world[1:] + v_world[:-1]), axis=0))
         )
-        samples = slice(None, None, per_interval)
+        samples = np.searchsorted(grid, samples_at)
         return xy[samples], yaw[samples], v_world[samples], yaw_rate[samples], velocity[samples]
 
     def advance(self, t_s: float) -> None:

@@ -74,3 +74,17 @@ def test_pose_reference_holds_a_pose_with_zero_velocity():
     np.testing.assert_allclose(reference.R_world_from_body[3], rotation)
     np.testing.assert_array_equal(reference.v_com_world, 0.0)
     np.testing.assert_allclose(reference.forces_world.sum(axis=1)[:, 2], WEIGHT)
+
+
+def test_straight_ramp_positions_are_exact():
+    """Without turning the ramp integrates exactly: x = a t^2 / 2 until the command is reached, then
+    linear (here 0.5 m/s^2 to 0.5 m/s: the kink at t = 1 s falls inside the horizon of the update
+    at 0.9 s)."""
+    ramp = VelocityRampReference(PANTHER, PlanarCommand(vx=0.5), accel_mps2=0.5)
+    contact = np.ones((6, 4), dtype=bool)
+    for t in (0.0, 0.33, 0.9, 1.7):
+        reference = ramp.horizon(t, contact, 0.08)
+        times = t + 0.08 * np.arange(7)
+        expected = np.where(times < 1.0, 0.25 * times**2, 0.25 + 0.5 * (times - 1.0))
+        np.testing.assert_allclose(reference.p_com_world[:, 0], expected, atol=1e-12)
+        np.testing.assert_allclose(reference.v_com_world[:, 0], np.minimum(0.5 * times, 0.5), atol=1e-12)
