@@ -19,7 +19,7 @@ from rfmpc.robot import RobotParams
 from rfmpc.so3 import rot_y
 from rfmpc.srb import BodyState, ExternalWrench, rk4_step
 
-MAX_HELD_STEP_S = 0.005
+MAX_HELD_STEP_S = 0.01
 """Longest RKMK4 step over an interval of held inputs [s]."""
 
 
@@ -115,9 +115,9 @@ class SRBSimulator:
         """Advance ``steps`` physics steps with (4, 3) forces on the (4,) stance legs, inputs held.
 
         On fixed ground the held interval is integrated in RKMK4 steps of at most
-        :data:`MAX_HELD_STEP_S` (fourth order under constant inputs: ten held 1 ms steps agree with
-        ten single steps to 1e-9 in R and 1e-8 rad/s in omega at |omega| = 3.5 rad/s, see the tests);
-        on moving ground, one per physics step.
+        :data:`MAX_HELD_STEP_S` (fourth order under constant inputs: ten held 1 ms steps, one 10 ms
+        RKMK4 step, agree with ten single steps to 1.1e-8 in R and 1.3e-7 rad/s in omega at
+        |omega| = 1.8 rad/s, see the tests); on moving ground, one per physics step.
         """
         if self.ground_motion is not None and steps > 1:
             for _ in range(steps):

@@ -14,6 +14,7 @@ axis always indexes the control points.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from math import comb
 
 import numpy as np
@@ -54,10 +55,18 @@ def bernstein_basis(degree: int, s: ArrayLike) -> FloatArray:
     if degree < 0:
         raise ConfigError(f"Bernstein degree must be non-negative, got {degree!r}")
     s_arr = np.asarray(s, dtype=float)[..., np.newaxis]
-    k = np.arange(degree + 1)
-    binom = np.array([comb(degree, int(i)) for i in k], dtype=float)
+    k, binom = _binomials(degree)
     # np.power(0.0, 0) == 1.0, so the endpoints evaluate exactly.
     return binom * np.power(s_arr, k) * np.power(1.0 - s_arr, degree - k)
+
+
+@lru_cache(maxsize=16)
+def _binomials(degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """(k = 0..M, C(M, k)) as arrays (cached: the swing servo asks every step)."""
+    k = np.arange(degree + 1)
+    binom = np.array([comb(degree, int(i)) for i in k], dtype=float)
+    k.flags.writeable = binom.flags.writeable = False
+    return k, binom
 
 
 def bezier_eval(coeffs: ArrayLike, s: ArrayLike) -> FloatArray:

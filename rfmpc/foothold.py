@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rfmpc import so3
 from rfmpc.robot import GRAVITY_MPS2, RobotParams
 from rfmpc.srb import BodyState
 
@@ -34,7 +35,7 @@ def capture_point_footholds(
     rotation = state.R_world_from_body
     shoulders_world = state.p_com_world + robot.shoulder_positions_body @ rotation.T
     omega_world = rotation @ state.omega_body
-    v_shoulders = state.v_com_world + np.cross(omega_world, shoulders_world - state.p_com_world)
+    v_shoulders = state.v_com_world + so3.cross(omega_world, shoulders_world - state.p_com_world)
     v_des = np.asarray(v_des_world, dtype=float)
     step = feedforward_gain * stance_s * v_des + np.sqrt(robot.nominal_height_m / GRAVITY_MPS2) * (
         v_shoulders - v_des

@@ -18,6 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
+from rfmpc import so3
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.contact import KNEE_JOINTS
 from rfmpc.errors import ConfigError
@@ -310,10 +311,15 @@ class LocomotionController:
         feet, at rest.
         """
         progress = self.gait.swing_progress(t_s)
+        return self._swing_targets(t_s, progress, self._phase_rate(t_s, progress))
+
+    def _swing_targets(
+        self, t_s: float, progress: np.ndarray, rate: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`swing_targets` with the swing progress (4,) and its rate (4,) [1/s] at ``t_s`` given."""
         position, velocity, acceleration = swing_foot_state(
-            self._liftoff, self._footholds, progress, self._phase_rate(t_s, progress), self.swing_height_m,
-            self.touchdown_depth_m,
-        )  # fmt: skip
+            self._liftoff, self._footholds, progress, rate, self.swing_height_m, self.touchdown_depth_m
+        )
         late_legs = getattr(self.gait, "late_legs", None)  # event-based gaits: reach for the ground
         if late_legs is not None:
             position[late_legs(t_s), 2] -= self.gait.late_depth_m
@@ -323,17 +329,18 @@ class LocomotionController:
         acceleration[stance] = 0.0
         return position, velocity, acceleration
 
-    def _plan_footholds(self, t_s: float, state: BodyState, reference: HorizonReference) -> None:
-        """Eq. 50 footholds of all legs, shoulders moved ahead to the legs' touchdown times."""
+    def _plan_footholds(
+        self, state: BodyState, reference: HorizonReference, progress: np.ndarray, rate: np.ndarray
+    ) -> None:
+        """Eq. 50 footholds of all legs, shoulders moved ahead to the legs' touchdown times (swing
+        progress (4,) and its rate (4,) [1/s] now)."""
         footholds = capture_point_footholds(
             state, reference.v_com_world[0], self.gait.stance_duration_s, self.robot, self.foothold_gain
         )
-        progress = self.gait.swing_progress(t_s)
-        rate = self._phase_rate(t_s, progress)
         to_touchdown = np.divide(1.0 - progress, rate, out=np.zeros(4), where=rate > 0.0)
         rotation = state.R_world_from_body
         shoulders = self.robot.shoulder_positions_body @ rotation.T
-        v_shoulders = reference.v_com_world[0] + np.cross(rotation @ reference.omega_body[0], shoulders)
+        v_shoulders = reference.v_com_world[0] + so3.cross(rotation @ reference.omega_body[0], shoulders)
         footholds[:, :2] += to_touchdown[:, None] * v_shoulders[:, :2]
         self._footholds = footholds + self.foothold_offsets_world
 
@@ -343,12 +350,14 @@ class LocomotionController:
         contact = self.gait.contact_schedule(t_s, config.horizon, config.dt_pred_s)
         reference = self.reference.horizon(t_s, contact, config.dt_pred_s, state, p_feet_world)
         self._observe_feet(contact[0], p_feet_world)
-        self._plan_footholds(t_s, state, reference)
+        progress = self.gait.swing_progress(t_s)
+        rate = self._phase_rate(t_s, progress)
+        self._plan_footholds(state, reference, progress, rate)
         feet = p_feet_world
         if self.footholds_in_mpc:
             feet = np.where(contact[0][:, None], p_feet_world, self._footholds)
         result = self.mpc.update(state, feet, reference)
-        self._command = LocomotionCommand(result, self.swing_targets(t_s)[0], reference)
+        self._command = LocomotionCommand(result, self._swing_targets(t_s, progress, rate)[0], reference)
         return self._command
 
     @property

@@ -76,15 +76,15 @@ def srb_accelerations(
     """
     total_force = forces_world.sum(axis=0)
     lever = p_feet_world - state.p_com_world
-    torque_world = np.cross(lever, forces_world).sum(axis=0)
+    torque_world = so3.cross(lever, forces_world).sum(axis=0)
     if external is not None:
         total_force = total_force + external.force_world
         lever_ext = state.R_world_from_body @ external.point_body
-        torque_world = torque_world + np.cross(lever_ext, external.force_world)
+        torque_world = torque_world + so3.cross(lever_ext, external.force_world)
     inertia = robot.inertia_matrix
     omega = state.omega_body
     p_ddot = total_force / robot.mass_kg + GRAVITY_WORLD
-    rhs = state.R_world_from_body.T @ torque_world - np.cross(omega, inertia @ omega)
+    rhs = state.R_world_from_body.T @ torque_world - so3.cross(omega, inertia @ omega)
     omega_dot = np.linalg.solve(inertia, rhs)
     return p_ddot, omega_dot
 
@@ -106,7 +106,7 @@ def rk4_step(
     """
     # Held inputs: sum_i r_i x u_i = sum_i p_f,i x u_i - p x sum_i u_i, so only p x F varies.
     feet_force = forces_world.sum(axis=0)
-    torque_feet = np.cross(p_feet_world, forces_world).sum(axis=0)
+    torque_feet = so3.cross(p_feet_world, forces_world).sum(axis=0)
     total_force = feet_force if external is None else feet_force + external.force_world
     inertia = np.asarray(robot.inertia_body, dtype=float)
     p_ddot = total_force / robot.mass_kg + GRAVITY_WORLD

@@ -75,7 +75,7 @@ def test_a_slippery_ground_transmits_no_pull_and_at_most_mu_times_the_normal_for
 
 
 def test_held_inputs_over_ten_steps_agree_with_ten_single_steps():
-    """The env integrates runs of held inputs at once (5 ms RKMK4 steps); check against 1 ms steps."""
+    """The env integrates runs of held inputs at once (RKMK4 steps up to 10 ms); check against 1 ms steps."""
     rng = np.random.default_rng(2)
     state = BodyState(
         np.array([0.01, -0.02, 0.21]),
@@ -95,6 +95,7 @@ def test_held_inputs_over_ten_steps_agree_with_ten_single_steps():
     assert held.t == pytest.approx(single.t)
     np.testing.assert_allclose(held.state.p_com_world, single.state.p_com_world, atol=1e-12)
     np.testing.assert_allclose(held.state.v_com_world, single.state.v_com_world, atol=1e-12)
-    np.testing.assert_allclose(held.state.R_world_from_body, single.state.R_world_from_body, atol=1e-9)
-    np.testing.assert_allclose(held.state.omega_body, single.state.omega_body, atol=1e-8)
+    # measured 1.1e-8 and 1.3e-7 rad/s (one 10 ms RKMK4 step against ten 1 ms steps)
+    np.testing.assert_allclose(held.state.R_world_from_body, single.state.R_world_from_body, atol=5e-8)
+    np.testing.assert_allclose(held.state.omega_body, single.state.omega_body, atol=5e-7)
     np.testing.assert_array_equal(held.feet, single.feet)

@@ -89,3 +89,11 @@ def test_cross_equals_numpy_cross_and_hat():
         a, b = rng.normal(size=3), rng.normal(size=3)
         np.testing.assert_allclose(so3.cross(a, b), np.cross(a, b), atol=1e-15)
         np.testing.assert_allclose(so3.cross(a, b), so3.hat(a) @ b, atol=1e-15)
+
+
+def test_cross_broadcasts_over_rows_like_numpy():
+    rng = np.random.default_rng(12)
+    rows, vector = rng.normal(size=(5, 3)), rng.normal(size=3)
+    np.testing.assert_allclose(so3.cross(rows, vector), np.cross(rows, vector), atol=1e-15)
+    np.testing.assert_allclose(so3.cross(vector, rows), np.cross(vector, rows), atol=1e-15)
+    np.testing.assert_allclose(so3.cross(rows, rows[::-1]), np.cross(rows, rows[::-1]), atol=1e-15)
