@@ -17,19 +17,32 @@ a = p''(s) s_dot^2.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from rfmpc.bezier import bernstein_basis
 from rfmpc.errors import ConfigError, ShapeError
 
 APEX_FACTOR = 1.6
 """c: the bump 0, 0, c, c, 0, 0 peaks at 0.625 c at s = 1/2, so c = 1.6 puts the apex at h."""
 
 
+def _checked(liftoff_world, foothold_world, height_m: float, touchdown_depth_m: float):
+    p0 = np.asarray(liftoff_world, dtype=float)
+    p1 = np.asarray(foothold_world, dtype=float)
+    if p0.ndim != 2 or p0.shape[1] != 3 or p1.shape != p0.shape:
+        raise ShapeError(f"lift-off and foothold must both be (K, 3), got {p0.shape} and {p1.shape}")
+    for name, value in (("height_m", height_m), ("touchdown_depth_m", touchdown_depth_m)):
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ConfigError(f"{name} must be finite and >= 0, got {value!r}")
+    return p0, p1
+
+
 def swing_control_points(
     liftoff_world: np.ndarray, foothold_world: np.ndarray, height_m: float, touchdown_depth_m: float = 0.0
 ) -> np.ndarray:
-    """(K, 6, 3) Bezier control points of K swings in {S} [m].
+    """(K, 6, 3) Bezier control points of K swings in {S} [m]: the definition of the curve, which
+    :func:`swing_foot_state` evaluates in closed form.
 
     Args:
         liftoff_world: (K, 3) foot positions at lift-off [m].
@@ -37,13 +50,7 @@ def swing_control_points(
         height_m: apex of the arc above the lift-off-to-foothold chord [m], >= 0.
         touchdown_depth_m: how far below the foothold the curve ends [m], >= 0.
     """
-    p0 = np.asarray(liftoff_world, dtype=float)
-    p1 = np.asarray(foothold_world, dtype=float)
-    if p0.ndim != 2 or p0.shape[1] != 3 or p1.shape != p0.shape:
-        raise ShapeError(f"lift-off and foothold must both be (K, 3), got {p0.shape} and {p1.shape}")
-    for name, value in (("height_m", height_m), ("touchdown_depth_m", touchdown_depth_m)):
-        if not (np.isfinite(value) and value >= 0.0):
-            raise ConfigError(f"{name} must be finite and >= 0, got {value!r}")
+    p0, p1 = _checked(liftoff_world, foothold_world, height_m, touchdown_depth_m)
     points = np.stack([p0, p0, p0, p1, p1, p1], axis=1)
     bump = APEX_FACTOR * height_m
     points[:, 2, 2] += bump
@@ -62,6 +69,12 @@ def swing_foot_state(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Desired position, velocity and acceleration of K swing feet in {S}.
 
+    The curve of :func:`swing_control_points` in closed form (it runs every servo step): with
+    m(s) = B3 + B4 + B5 = 10 s^3 - 15 s^4 + 6 s^5 (the minimum-jerk step) and the bump
+    b(s) = B2 + B3 = 10 s^2 (1 - s)^2,
+
+        p(s) = p0 + (p1 - p0) m(s) + e_z (c h b(s) - d s^5).
+
     Args:
         liftoff_world, foothold_world, height_m, touchdown_depth_m: as in :func:`swing_control_points`.
         progress: (K,) swing phase s, clipped to [0, 1] (0 at lift-off, 1 at touchdown).
@@ -70,14 +83,29 @@ def swing_foot_state(
     Returns:
         (p [m], v [m/s], a [m/s^2]), each (K, 3).
     """
-    points = swing_control_points(liftoff_world, foothold_world, height_m, touchdown_depth_m)
+    p0, p1 = _checked(liftoff_world, foothold_world, height_m, touchdown_depth_m)
     s = np.clip(np.asarray(progress, dtype=float), 0.0, 1.0)
     rate = np.asarray(phase_rate_hz, dtype=float)
-    if s.shape != points.shape[:1] or rate.shape != s.shape:
-        raise ShapeError(f"progress, phase_rate_hz must be ({points.shape[0]},), got {s.shape}, {rate.shape}")
-    first = 5.0 * np.diff(points, axis=1)  # d/ds control points, (K, 5, 3)
-    second = 4.0 * np.diff(first, axis=1)  # d^2/ds^2 control points, (K, 4, 3)
-    position = np.einsum("kj,kjd->kd", bernstein_basis(5, s), points)
-    velocity = np.einsum("kj,kjd->kd", bernstein_basis(4, s), first) * rate[:, None]
-    acceleration = np.einsum("kj,kjd->kd", bernstein_basis(3, s), second) * (rate * rate)[:, None]
+    if s.shape != p0.shape[:1] or rate.shape != s.shape:
+        raise ShapeError(f"progress, phase_rate_hz must be ({p0.shape[0]},), got {s.shape}, {rate.shape}")
+    s2 = s * s
+    s3 = s2 * s
+    step = p1 - p0
+    bump, depth = APEX_FACTOR * height_m, touchdown_depth_m
+    m, dm, ddm = (
+        s3 * (10.0 - 15.0 * s + 6.0 * s2),
+        30.0 * s2 * (1.0 - s) ** 2,
+        60.0 * s * (1.0 - 3.0 * s + 2.0 * s2),
+    )
+    b, db, ddb = (
+        10.0 * s2 * (1.0 - s) ** 2,
+        20.0 * s * (1.0 - s) * (1.0 - 2.0 * s),
+        20.0 * (1.0 - 6.0 * s + 6.0 * s2),
+    )
+    position = p0 + step * m[:, None]
+    velocity = step * (dm * rate)[:, None]
+    acceleration = step * (ddm * rate * rate)[:, None]
+    position[:, 2] += bump * b - depth * s3 * s2
+    velocity[:, 2] += (bump * db - 5.0 * depth * s2 * s2) * rate
+    acceleration[:, 2] += (bump * ddb - 20.0 * depth * s3) * rate * rate
     return position, velocity, acceleration

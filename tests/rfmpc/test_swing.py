@@ -100,3 +100,22 @@ def test_the_controller_servoes_each_swing_from_its_lift_off_to_a_foothold_held_
     advance = end[swinging, 0] - shoulders[swinging, 0]
     assert np.all(advance > 0.0) and np.all(advance < 0.15)
     np.testing.assert_allclose(end[swinging, 2], -controller.touchdown_depth_m, atol=1e-6)
+
+
+def test_closed_form_equals_the_bezier_curve_of_the_control_points():
+    from rfmpc.bezier import bernstein_basis
+
+    depth, height = 0.003, 0.06
+    points = swing_control_points(LIFTOFF, FOOTHOLD, height, depth)
+    for s in np.linspace(0.0, 1.0, 11):
+        p, v, a = state(s, depth, height)
+        phase = np.full(3, s)
+        first, second = 5.0 * np.diff(points, axis=1), 20.0 * np.diff(points, n=2, axis=1)
+        np.testing.assert_allclose(p, np.einsum("kj,kjd->kd", bernstein_basis(5, phase), points), atol=1e-14)
+        rate = (1.0 / DURATION_S)[:, None]
+        np.testing.assert_allclose(
+            v, np.einsum("kj,kjd->kd", bernstein_basis(4, phase), first) * rate, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            a, np.einsum("kj,kjd->kd", bernstein_basis(3, phase), second) * rate**2, atol=1e-9
+        )
