@@ -39,7 +39,7 @@ import numpy as np
 
 from rfmpc import so3
 from rfmpc.errors import ConfigError
-from rfmpc.leg import foot_jacobian, foot_position_body
+from rfmpc.leg import SIDE, foot_jacobian, foot_position_body
 from rfmpc.leg_dynamics import LegInertia, inverse_dynamics
 from rfmpc.robot import GRAVITY_MPS2, ActuatorParams, RobotParams
 
@@ -47,9 +47,6 @@ DAMPING_M = 1e-3
 """lambda of the damped least-squares J^-1 = J^T (J J^T + lambda^2 I)^-1 [m/rad]."""
 
 _DAMPING_SQUARED = DAMPING_M**2 * np.eye(3)
-
-_JDOT_STEP_RAD = 1e-5
-"""Length of the central difference of J along dq for Jdot dq [rad]."""
 
 
 @dataclass(frozen=True)
@@ -81,16 +78,30 @@ class SwingGains:
 def jacobian_rate_product(leg: int, q: np.ndarray, dq: np.ndarray, robot: RobotParams) -> np.ndarray:
     """(3,) Jdot(q, dq) dq in {B} [m/s^2]: the foot's acceleration at zero joint acceleration.
 
-    A central difference of :func:`rfmpc.leg.foot_jacobian` along dq (3,): exact to O(step^2).
+    Analytic: in the leg plane the two-link foot (x, z) (see :mod:`rfmpc.leg`) has, at ddq = 0,
+    x'' = l1 sin(a) a'^2 + l2 sin(a + b) (a' + b')^2 and z'' = l1 cos(a) a'^2 + l2 cos(a + b) (a' + b')^2
+    (a, b the hip and knee angles); the ABAD rotation by q0 of (Y, Z) = R_x(q0) (s d, z) then adds
+    Y'' = -q0'^2 Y - 2 cos(q0) q0' z' - sin(q0) z'' and Z'' = -q0'^2 Z - 2 sin(q0) q0' z' + cos(q0) z''.
     """
-    speed = math.sqrt(float(dq @ dq))
-    if speed == 0.0:
-        return np.zeros(3)
-    step = _JDOT_STEP_RAD * dq / speed
-    jacobian_rate = (foot_jacobian(leg, q + step, robot) - foot_jacobian(leg, q - step, robot)) * (
-        speed / (2.0 * _JDOT_STEP_RAD)
+    q0, a, b = (float(v) for v in q)
+    w0, wa, wb = (float(v) for v in dq)
+    l1, l2 = robot.thigh_length_m, robot.shank_length_m
+    sin_a, cos_a, sin_ab, cos_ab = math.sin(a), math.cos(a), math.sin(a + b), math.cos(a + b)
+    w_ab = wa + wb
+    z = -l1 * cos_a - l2 * cos_ab
+    z_rate = l1 * sin_a * wa + l2 * sin_ab * w_ab
+    x_acc = l1 * sin_a * wa * wa + l2 * sin_ab * w_ab * w_ab
+    z_acc = l1 * cos_a * wa * wa + l2 * cos_ab * w_ab * w_ab
+    c, s = math.cos(q0), math.sin(q0)
+    y0 = SIDE[leg] * robot.abad_offset_m
+    y_leg, z_leg = c * y0 - s * z, s * y0 + c * z
+    return np.array(
+        [
+            x_acc,
+            -w0 * w0 * y_leg - 2.0 * c * w0 * z_rate - s * z_acc,
+            -w0 * w0 * z_leg - 2.0 * s * w0 * z_rate + c * z_acc,
+        ]
     )
-    return jacobian_rate @ dq
 
 
 def swing_leg_torques(
