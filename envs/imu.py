@@ -15,6 +15,9 @@ from rfmpc import so3
 from rfmpc.estimation import ImuReading
 from rfmpc.srb import GRAVITY_WORLD, BodyState
 
+NOISE_BLOCK = 250
+"""IMU readings whose white noise is drawn at once."""
+
 
 @dataclass(frozen=True)
 class ImuNoise:
@@ -28,19 +31,35 @@ class ImuNoise:
 
 
 class SimulatedImu:
-    """Turns the true body motion into noisy, biased IMU readings."""
+    """Turns the true body motion into noisy, biased IMU readings.
+
+    The white noise is drawn from ``rng`` in blocks of :data:`NOISE_BLOCK` readings (one generator
+    call instead of three per 1 kHz sample); the sequence is as seeded as a per-sample draw.
+    """
 
     def __init__(self, rng: np.random.Generator, noise: ImuNoise | None = None) -> None:
         self.noise = ImuNoise() if noise is None else noise
         self.rng = rng
         self.gyro_bias = rng.uniform(-1.0, 1.0, 3) * self.noise.gyro_bias
         self.accel_bias = rng.uniform(-1.0, 1.0, 3) * self.noise.accel_bias
+        n = self.noise
+        self._scale = np.repeat([n.attitude_noise, n.gyro_noise, n.accel_noise], 3)
+        self._block = np.empty((0, 9))
+        self._next = 0
+
+    def _white_noise(self) -> np.ndarray:
+        """(9,) attitude [rad], gyro [rad/s] and accelerometer [m/s^2] noise of one reading."""
+        if self._next == len(self._block):
+            self._block = self.rng.standard_normal((NOISE_BLOCK, 9)) * self._scale
+            self._next = 0
+        self._next += 1
+        return self._block[self._next - 1]
 
     def read(self, body: BodyState, acceleration_world: np.ndarray) -> ImuReading:
         """A reading for the true state and the true CoM acceleration (3,) in {S}."""
-        noise, rng = self.noise, self.rng
-        rotation = body.R_world_from_body @ so3.exp(rng.normal(0.0, noise.attitude_noise, 3))
-        gyro = body.omega_body + self.gyro_bias + rng.normal(0.0, noise.gyro_noise, 3)
+        white = self._white_noise()
+        rotation = body.R_world_from_body @ so3.exp(white[0:3])
+        gyro = body.omega_body + self.gyro_bias + white[3:6]
         specific_force = body.R_world_from_body.T @ (acceleration_world - GRAVITY_WORLD)
-        accel = specific_force + self.accel_bias + rng.normal(0.0, noise.accel_noise, 3)
+        accel = specific_force + self.accel_bias + white[6:9]
         return ImuReading(rotation, gyro, accel)

@@ -60,6 +60,11 @@ class EventBasedGait:
         """T_st of the underlying gait [s]."""
         return self.schedule.stance_duration_s
 
+    @property
+    def swing_duration_s(self) -> float:
+        """T_sw of the underlying gait [s]."""
+        return self.schedule.swing_duration_s
+
     def observe(self, t_s: float, dq_knee: np.ndarray, tau_knee: np.ndarray) -> np.ndarray:
         """Advance the observer and the per-leg states with the knee rates and torques (4,); (4,) stance."""
         self.observer.update(dq_knee, tau_knee)

@@ -215,6 +215,11 @@ class GaitSchedule:
         return self._params.stance_s
 
     @property
+    def swing_duration_s(self) -> float:
+        """T_sw of the gait [s] (0 for ``always_stance``)."""
+        return 0.0 if self._params.always_stance else self._params.swing_s
+
+    @property
     def startup_end_s(self) -> float:
         """Time [s] by which every leg has lifted off once: the end of the lengthened first stances.
 

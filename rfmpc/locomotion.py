@@ -42,7 +42,9 @@ class ContactPlan(Protocol):
 
     An event-based plan (:class:`rfmpc.event_gait.EventBasedGait`) also has ``observe(t, dq_knee,
     tau_knee)``, called every servo step with the knee rates and last torques, and
-    ``late_legs(t)`` with ``late_depth_m``, whose feet are sent below the foothold.
+    ``late_legs(t)`` with ``late_depth_m``, whose feet are sent below the foothold. A periodic
+    plan may have ``swing_duration_s`` (T_sw [s]), which spares the swing-phase rate's finite
+    difference.
     """
 
     @property
@@ -293,10 +295,15 @@ class LocomotionController:
     def _phase_rate(self, t_s: float, progress: np.ndarray) -> np.ndarray:
         """(4,) ds/dt of the swing phase [1/s]: 1 / T_sw in swing, 0 in stance and on late legs.
 
-        The larger of a backward and a forward difference of ``gait.swing_progress`` (piecewise
-        linear in t): exact for any contact plan (periodic, retimed, event-based, aperiodic), also
-        right after lift-off and right before touchdown, where one of the two reaches into stance.
+        A plan with ``swing_duration_s`` (the gaits) gives it directly. For any other plan
+        (aperiodic phase sequences): the larger of a backward and a forward difference of
+        ``gait.swing_progress`` (piecewise linear in t), exact also right after lift-off and right
+        before touchdown, where one of the two reaches into stance.
         """
+        duration = getattr(self.gait, "swing_duration_s", None)
+        if duration is not None:
+            swinging = ~self.gait.in_stance(t_s) & (progress < 1.0)
+            return np.where(swinging, 1.0 / duration if duration > 0.0 else 0.0, 0.0)
         step = PHASE_RATE_STEP_S
         backward = progress - self.gait.swing_progress(t_s - step)
         forward = self.gait.swing_progress(t_s + step) - progress

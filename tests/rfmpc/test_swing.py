@@ -119,3 +119,35 @@ def test_closed_form_equals_the_bezier_curve_of_the_control_points():
         np.testing.assert_allclose(
             a, np.einsum("kj,kjd->kd", bernstein_basis(3, phase), second) * rate**2, atol=1e-9
         )
+
+
+def test_a_plan_without_swing_duration_gets_the_same_swing_targets():
+    """The gaits give T_sw directly; other plans get the finite-difference phase rate: same result."""
+    from rfmpc.config import EXP_TROT_WALK
+    from rfmpc.gait import WALKING_TROT, GaitSchedule
+    from rfmpc.locomotion import LocomotionController, RampReference
+    from rfmpc.mpc import RFMPC
+    from rfmpc.reference import PlanarCommand, VelocityRampReference
+    from rfmpc.robot import PANTHER
+    from rfmpc.srb import BodyState
+
+    class PlainPlan:  # a GaitSchedule seen through the ContactPlan protocol only
+        def __init__(self, schedule):
+            self.schedule = schedule
+            self.stance_duration_s = schedule.stance_duration_s
+            self.in_stance, self.swing_progress = schedule.in_stance, schedule.swing_progress
+            self.contact_schedule = schedule.contact_schedule
+
+    def controller(plan):
+        ramp = VelocityRampReference(PANTHER, PlanarCommand(vx=0.5), accel_mps2=0.5)
+        return LocomotionController(RFMPC(EXP_TROT_WALK), plan, RampReference(ramp), PANTHER)
+
+    gait = GaitSchedule(WALKING_TROT)
+    direct, plain = controller(gait), controller(PlainPlan(gait))
+    state, feet = BodyState.standing(PANTHER), PANTHER.nominal_feet_world()
+    for c in (direct, plain):
+        c.update(0.0, state, feet)
+        c.update(0.3, state, feet)
+    for t in (0.3, 0.31, 0.4, 0.449):
+        for a, b in zip(direct.swing_targets(t), plain.swing_targets(t)):
+            np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-9)
