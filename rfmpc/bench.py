@@ -38,7 +38,7 @@ from rfmpc.srb import BodyState, rk4_step
 
 CONTROL_DT_S = 0.01
 PHYSICS_DT_S = 0.001
-FOOTHOLD_GAIN = 0.8  # the authors' code's variant of eq. 50, as in the paper studies
+FOOTHOLD_GAIN = 0.8  # the authors' code's k of eq. 50: the operating points only need a realistic trot
 CLARABEL_AGREEMENT_OPTIONS = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11}
 
 
