@@ -33,20 +33,20 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
 from rfmpc import so3
 from rfmpc.errors import ConfigError
-from rfmpc.leg import SIDE, foot_jacobian, foot_position_body
-from rfmpc.leg_dynamics import LegInertia, inverse_dynamics
+from rfmpc.leg import SIDE
+from rfmpc.leg_dynamics import LegInertia, rnea
 from rfmpc.robot import GRAVITY_MPS2, ActuatorParams, RobotParams
 
 DAMPING_M = 1e-3
 """lambda of the damped least-squares J^-1 = J^T (J J^T + lambda^2 I)^-1 [m/rad]."""
 
-_DAMPING_SQUARED = DAMPING_M**2 * np.eye(3)
+_DAMPING_SQUARED = DAMPING_M**2
 
 
 @dataclass(frozen=True)
@@ -65,14 +65,58 @@ class SwingGains:
     kd_ff: tuple[float, float, float] = (40.0, 40.0, 40.0)
 
     @cached_property
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(kp, kd, kp_ff, kd_ff) as (3,) arrays."""
-        return tuple(np.asarray(g, dtype=float) for g in (self.kp, self.kd, self.kp_ff, self.kd_ff))
+    def floats(self) -> tuple[tuple[float, float, float], ...]:
+        """(kp, kd, kp_ff, kd_ff), three Python floats each."""
+        return tuple(tuple(float(k) for k in g) for g in (self.kp, self.kd, self.kp_ff, self.kd_ff))
 
     def __post_init__(self) -> None:
         gains = (self.kp, self.kd, self.kp_ff, self.kd_ff)
         if any(len(g) != 3 or not np.isfinite(g).all() or min(g) < 0.0 for g in gains):
             raise ConfigError(f"SwingGains must be three finite non-negative numbers each, got {self!r}")
+
+
+@lru_cache(maxsize=16)
+def _leg_geometry(robot: RobotParams) -> tuple[tuple[float, tuple[float, float, float]], ...]:
+    """Per leg: (y0 = SIDE[leg] * abad_offset_m, the ABAD axis point in {B} (3 floats)) [m]."""
+    hips = robot.hip_positions_body.tolist()
+    return tuple((float(SIDE[leg]) * robot.abad_offset_m, tuple(hips[leg])) for leg in range(4))
+
+
+def _kinematics(y0: float, l1: float, l2: float, q0: float, q1: float, q2: float):
+    """One leg's kinematics of :mod:`rfmpc.leg` on Python floats.
+
+    Returns:
+        (cos q0, sin q0, cos q1, sin q1, cos q2, sin q2); the foot relative to the ABAD axis
+        point in {B} (3 floats) [m]; the Jacobian (3, 3) as 9 floats, row-major [m/rad].
+    """
+    c0, s0, c1, s1 = math.cos(q0), math.sin(q0), math.cos(q1), math.sin(q1)
+    c2, s2, c12, s12 = math.cos(q2), math.sin(q2), math.cos(q1 + q2), math.sin(q1 + q2)
+    x, z = -l1 * s1 - l2 * s12, -l1 * c1 - l2 * c12
+    dz1, dz2 = l1 * s1 + l2 * s12, l2 * s12
+    jacobian = (
+        0.0, z, -l2 * c12,
+        -s0 * y0 - c0 * z, -s0 * dz1, -s0 * dz2,
+        c0 * y0 - s0 * z, c0 * dz1, c0 * dz2,
+    )  # fmt: skip
+    return (c0, s0, c1, s1, c2, s2), (x, c0 * y0 - s0 * z, s0 * y0 + c0 * z), jacobian
+
+
+def _jacobian_rate(y0: float, l1: float, l2: float, trig, dq) -> tuple[float, float, float]:
+    """Jdot dq of :func:`jacobian_rate_product` on floats (``trig`` as :func:`_kinematics` gives it)."""
+    c0, s0, c1, s1, c2, s2 = trig
+    s12, c12 = s1 * c2 + c1 * s2, c1 * c2 - s1 * s2
+    w0, w1, w2 = dq
+    w12 = w1 + w2
+    z = -l1 * c1 - l2 * c12
+    z_rate = l1 * s1 * w1 + l2 * s12 * w12
+    x_acc = l1 * s1 * w1 * w1 + l2 * s12 * w12 * w12
+    z_acc = l1 * c1 * w1 * w1 + l2 * c12 * w12 * w12
+    y_leg, z_leg = c0 * y0 - s0 * z, s0 * y0 + c0 * z
+    return (
+        x_acc,
+        -w0 * w0 * y_leg - 2.0 * c0 * w0 * z_rate - s0 * z_acc,
+        -w0 * w0 * z_leg - 2.0 * s0 * w0 * z_rate + c0 * z_acc,
+    )
 
 
 def jacobian_rate_product(leg: int, q: np.ndarray, dq: np.ndarray, robot: RobotParams) -> np.ndarray:
@@ -83,25 +127,63 @@ def jacobian_rate_product(leg: int, q: np.ndarray, dq: np.ndarray, robot: RobotP
     (a, b the hip and knee angles); the ABAD rotation by q0 of (Y, Z) = R_x(q0) (s d, z) then adds
     Y'' = -q0'^2 Y - 2 cos(q0) q0' z' - sin(q0) z'' and Z'' = -q0'^2 Z - 2 sin(q0) q0' z' + cos(q0) z''.
     """
-    q0, a, b = (float(v) for v in q)
-    w0, wa, wb = (float(v) for v in dq)
-    l1, l2 = robot.thigh_length_m, robot.shank_length_m
-    sin_a, cos_a, sin_ab, cos_ab = math.sin(a), math.cos(a), math.sin(a + b), math.cos(a + b)
-    w_ab = wa + wb
-    z = -l1 * cos_a - l2 * cos_ab
-    z_rate = l1 * sin_a * wa + l2 * sin_ab * w_ab
-    x_acc = l1 * sin_a * wa * wa + l2 * sin_ab * w_ab * w_ab
-    z_acc = l1 * cos_a * wa * wa + l2 * cos_ab * w_ab * w_ab
-    c, s = math.cos(q0), math.sin(q0)
-    y0 = SIDE[leg] * robot.abad_offset_m
-    y_leg, z_leg = c * y0 - s * z, s * y0 + c * z
-    return np.array(
-        [
-            x_acc,
-            -w0 * w0 * y_leg - 2.0 * c * w0 * z_rate - s * z_acc,
-            -w0 * w0 * z_leg - 2.0 * s * w0 * z_rate + c * z_acc,
-        ]
+    trig = []
+    for angle in np.asarray(q, dtype=float).tolist():
+        trig += (math.cos(angle), math.sin(angle))
+    y0 = float(SIDE[leg]) * robot.abad_offset_m
+    rates = np.asarray(dq, dtype=float).tolist()
+    return np.array(_jacobian_rate(y0, robot.thigh_length_m, robot.shank_length_m, trig, rates))
+
+
+def _solve_damped(j, r0: float, r1: float, r2: float) -> tuple[float, float, float]:
+    """J^T (J J^T + lambda^2 I)^-1 r for the 9-float Jacobian ``j``: the adjugate of the symmetric
+    positive-definite 3x3 (its determinant >= lambda^6 > 0)."""
+    j00, j01, j02, j10, j11, j12, j20, j21, j22 = j
+    m00 = j00 * j00 + j01 * j01 + j02 * j02 + _DAMPING_SQUARED
+    m11 = j10 * j10 + j11 * j11 + j12 * j12 + _DAMPING_SQUARED
+    m22 = j20 * j20 + j21 * j21 + j22 * j22 + _DAMPING_SQUARED
+    m01 = j00 * j10 + j01 * j11 + j02 * j12
+    m02 = j00 * j20 + j01 * j21 + j02 * j22
+    m12 = j10 * j20 + j11 * j21 + j12 * j22
+    a00, a01, a02 = m11 * m22 - m12 * m12, m02 * m12 - m01 * m22, m01 * m12 - m02 * m11
+    a11, a12, a22 = m00 * m22 - m02 * m02, m01 * m02 - m00 * m12, m00 * m11 - m01 * m01
+    inverse_det = 1.0 / (m00 * a00 + m01 * a01 + m02 * a02)
+    y0 = (a00 * r0 + a01 * r1 + a02 * r2) * inverse_det
+    y1 = (a01 * r0 + a11 * r1 + a12 * r2) * inverse_det
+    y2 = (a02 * r0 + a12 * r1 + a22 * r2) * inverse_det
+    return j00 * y0 + j10 * y1 + j20 * y2, j01 * y0 + j11 * y1 + j21 * y2, j02 * y0 + j12 * y1 + j22 * y2
+
+
+def _swing_torques(y0, hip, l1, l2, q, dq, p_des, v_des, a_des, gains, inertia, gravity):
+    """:func:`swing_leg_torques` on Python floats (sequences of three each); three torques [N m].
+
+    Written out per axis: on 3-vectors, loops and comprehensions cost more than the arithmetic.
+    """
+    trig, (x, y, z), j = _kinematics(y0, l1, l2, *q)
+    j00, j01, j02, j10, j11, j12, j20, j21, j22 = j
+    w0, w1, w2 = dq
+    ex, ey, ez = p_des[0] - (hip[0] + x), p_des[1] - (hip[1] + y), p_des[2] - (hip[2] + z)
+    ux = v_des[0] - (j00 * w0 + j01 * w1 + j02 * w2)
+    uy = v_des[1] - (j10 * w0 + j11 * w1 + j12 * w2)
+    uz = v_des[2] - (j20 * w0 + j21 * w1 + j22 * w2)
+    kp, kd, kp_ff, kd_ff = gains.floats
+    fx, fy, fz = kp[0] * ex + kd[0] * ux, kp[1] * ey + kd[1] * uy, kp[2] * ez + kd[2] * uz  # eq. 49
+    t0, t1, t2 = (
+        j00 * fx + j10 * fy + j20 * fz,
+        j01 * fx + j11 * fy + j21 * fz,
+        j02 * fx + j12 * fy + j22 * fz,
     )
+    if inertia is None:
+        return t0, t1, t2
+    jd = _jacobian_rate(y0, l1, l2, trig, dq)
+    ddq = _solve_damped(  # eq. 48, less Jdot dq, through the damped J^-1
+        j,
+        a_des[0] + kp_ff[0] * ex + kd_ff[0] * ux - jd[0],
+        a_des[1] + kp_ff[1] * ey + kd_ff[1] * uy - jd[1],
+        a_des[2] + kp_ff[2] * ez + kd_ff[2] * uz - jd[2],
+    )
+    h0, h1, h2 = rnea(y0, l1, trig, dq, ddq, inertia, gravity)  # eq. 47: D ddq + h
+    return t0 + h0, t1 + h1, t2 + h2
 
 
 def swing_leg_torques(
@@ -127,17 +209,20 @@ def swing_leg_torques(
         inertia: the leg's links for eq. 47; None leaves the feed-forward out.
         gravity_body: (3,) gravitational acceleration in {B} [m/s^2].
     """
-    jacobian = foot_jacobian(leg, q, robot)
-    position_error = p_des_body - foot_position_body(leg, q, robot)
-    velocity_error = v_des_body - jacobian @ dq
-    kp, kd, kp_ff, kd_ff = gains.arrays
-    torques = jacobian.T @ (kp * position_error + kd * velocity_error)
-    if inertia is None:
-        return torques
-    feedback = kp_ff * position_error + kd_ff * velocity_error
-    rhs = a_des_body + feedback - jacobian_rate_product(leg, q, dq, robot)  # eq. 48, less Jdot dq
-    ddq = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + _DAMPING_SQUARED, rhs)
-    return torques + inverse_dynamics(leg, q, dq, ddq, robot, inertia, gravity_body)
+    y0, hip = _leg_geometry(robot)[leg]
+    vectors = (np.asarray(v, dtype=float).tolist() for v in (q, dq, p_des_body, v_des_body, a_des_body))
+    return np.array(
+        _swing_torques(
+            y0,
+            hip,
+            robot.thigh_length_m,
+            robot.shank_length_m,
+            *vectors,
+            gains,
+            inertia,
+            np.asarray(gravity_body, dtype=float).tolist(),
+        )
+    )
 
 
 def leg_torques(
@@ -169,24 +254,46 @@ def leg_torques(
         swing_velocities_world, swing_accelerations_world: (4, 3) desired swing-foot velocity
             [m/s] and acceleration [m/s^2] in {S}; None for zero (a foot held still in the world).
         leg_inertia: the four legs' links for the eq. 47 feed-forward; None for feedback only.
+
+    The per-leg work runs on Python floats (:func:`swing_leg_torques` and -J^T R^T u), with the
+    frame changes of all four legs done at once in numpy.
     """
-    torques = np.zeros(12)
-    rotation_t = R_world_from_body.T
+    rotation = R_world_from_body
     velocities = np.zeros((4, 3)) if swing_velocities_world is None else swing_velocities_world
     accelerations = np.zeros((4, 3)) if swing_accelerations_world is None else swing_accelerations_world
-    gravity_body = rotation_t @ np.array([0.0, 0.0, -GRAVITY_MPS2])
-    for leg in range(4):
+    with np.errstate(invalid="ignore", over="ignore"):  # non-finite in: zero torques below
+        # rows: R^T u, p_d,B = R^T (p_d - p_com), R^T (v_d - v_com), a_d,B = R^T a_d
+        world = (forces_world, swing_feet_world - p_com_world, velocities - v_body_world, accelerations)
+        body = np.concatenate(world) @ rotation
+        v_des = body[8:12] + body[4:8] @ so3.hat(omega_body.tolist())  # less omega x p_d,B
+    rows, v_rows = body.tolist(), v_des.tolist()
+    gravity = (-GRAVITY_MPS2 * rotation[2]).tolist()  # R^T (0, 0, -g)
+    angles, rates, in_stance = q.tolist(), dq.tolist(), stance.tolist()
+    l1, l2, limit = robot.thigh_length_m, robot.shank_length_m, actuators.max_torque_Nm
+    torques = []
+    for leg, (y0, hip) in enumerate(_leg_geometry(robot)):
         joints = slice(3 * leg, 3 * leg + 3)
-        if stance[leg]:
-            torques[joints] = -foot_jacobian(leg, q[joints], robot).T @ (rotation_t @ forces_world[leg])
-            continue
-        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # non-finite in: zero out
-            p_des = rotation_t @ (swing_feet_world[leg] - p_com_world)
-            v_des = rotation_t @ (velocities[leg] - v_body_world) - so3.cross(omega_body, p_des)
-            swing = swing_leg_torques(
-                leg, q[joints], dq[joints], p_des, v_des, rotation_t @ accelerations[leg], robot, gains,
-                None if leg_inertia is None else leg_inertia[leg], gravity_body,
-            )  # fmt: skip
-        torques[joints] = swing if np.isfinite(swing).all() else 0.0
-    limit = actuators.max_torque_Nm
-    return np.minimum(np.maximum(np.where(np.isfinite(torques), torques, 0.0), -limit), limit)
+        force, p_leg, v_leg, a_leg = rows[leg], rows[4 + leg], v_rows[leg], rows[12 + leg]
+        try:
+            if in_stance[leg]:
+                j00, j01, j02, j10, j11, j12, j20, j21, j22 = _kinematics(y0, l1, l2, *angles[joints])[2]
+                ux, uy, uz = force
+                tau = (
+                    -(j00 * ux + j10 * uy + j20 * uz),
+                    -(j01 * ux + j11 * uy + j21 * uz),
+                    -(j02 * ux + j12 * uy + j22 * uz),
+                )
+            else:
+                inertia = None if leg_inertia is None else leg_inertia[leg]
+                tau = _swing_torques(
+                    y0, hip, l1, l2, angles[joints], rates[joints], p_leg, v_leg, a_leg, gains, inertia,
+                    gravity,
+                )  # fmt: skip
+        except (ValueError, OverflowError):  # math.cos(inf) and the like
+            tau = (0.0, 0.0, 0.0)
+        t0, t1, t2 = tau
+        if math.isfinite(t0) and math.isfinite(t1) and math.isfinite(t2):
+            torques += (min(max(t0, -limit), limit), min(max(t1, -limit), limit), min(max(t2, -limit), limit))
+        else:
+            torques += (0.0, 0.0, 0.0)
+    return np.array(torques)

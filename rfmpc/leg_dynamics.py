@@ -38,43 +38,76 @@ class LegInertia:
         )
 
 
-def _joint_offsets(leg: int, robot: RobotParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Origin of each joint frame in its parent's frame: hip position, ABAD offset, thigh."""
-    return (
-        robot.hip_positions_body[leg],
-        np.array([0.0, SIDE[leg] * robot.abad_offset_m, 0.0]),
-        np.array([0.0, 0.0, -robot.thigh_length_m]),
-    )
+def _link_wrench(omega, alpha, accel, mass, com, inertia):
+    """Force and moment about the link's joint that move one link, in its frame (Newton-Euler)."""
+    wx, wy, wz = omega
+    ax, ay, az = alpha
+    cx, cy, cz = com
+    # omega x com, then the CoM acceleration accel + alpha x com + omega x (omega x com)
+    ux, uy, uz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
+    fx = mass * (accel[0] + ay * cz - az * cy + wy * uz - wz * uy)
+    fy = mass * (accel[1] + az * cx - ax * cz + wz * ux - wx * uz)
+    fz = mass * (accel[2] + ax * cy - ay * cx + wx * uy - wy * ux)
+    (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = inertia
+    hx = i00 * wx + i01 * wy + i02 * wz  # I omega
+    hy = i10 * wx + i11 * wy + i12 * wz
+    hz = i20 * wx + i21 * wy + i22 * wz
+    # I alpha + omega x (I omega) + com x f
+    nx = i00 * ax + i01 * ay + i02 * az + wy * hz - wz * hy + cy * fz - cz * fy
+    ny = i10 * ax + i11 * ay + i12 * az + wz * hx - wx * hz + cz * fx - cx * fz
+    nz = i20 * ax + i21 * ay + i22 * az + wx * hy - wy * hx + cx * fy - cy * fx
+    return (fx, fy, fz), (nx, ny, nz)
 
 
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+def rnea(
+    y0: float, l1: float, trig: tuple[float, ...], dq, ddq, inertia: LegInertia, gravity
+) -> tuple[float, float, float]:
+    """The RNEA of :func:`inverse_dynamics` on Python floats: (3,) joint torques [N m].
 
+    Args:
+        y0: the leg plane's lateral offset from the ABAD axis, SIDE[leg] * abad_offset_m [m].
+        l1: thigh length [m].
+        trig: (cos q0, sin q0, cos q1, sin q1, cos q2, sin q2) of the joint angles.
+        dq, ddq: three joint rates [rad/s] and accelerations [rad/s^2] each.
+        gravity: the gravitational acceleration in {B}, three floats [m/s^2].
 
-def _add(a, b):
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-def _scale(k, v):
-    return (k * v[0], k * v[1], k * v[2])
-
-
-def _to_child(joint: int, c: float, s: float, v):
-    """R^T v for the joint's rotation (about x for ABAD, y for HIP and KNEE)."""
-    if joint == 0:
-        return (v[0], c * v[1] + s * v[2], c * v[2] - s * v[1])
-    return (c * v[0] - s * v[2], v[1], s * v[0] + c * v[2])
-
-
-def _to_parent(joint: int, c: float, s: float, v):
-    """R v for the joint's rotation."""
-    if joint == 0:
-        return (v[0], c * v[1] - s * v[2], s * v[1] + c * v[2])
-    return (c * v[0] + s * v[2], v[1], c * v[2] - s * v[0])
-
-
-def _matvec(m, v):
-    return tuple(row[0] * v[0] + row[1] * v[1] + row[2] * v[2] for row in m)
+    The joint axes (x, then y, y) and offsets (ABAD to HIP (0, y0, 0), HIP to KNEE (0, 0, -l1))
+    are written into the recursion, so that the zeros of a base at rest cost nothing; the hip's
+    position on the body drops out (the base does not move). Every servo step runs this for
+    each swing leg, and on 3-vectors numpy's per-call overhead made it 6x slower.
+    """
+    c0, s0, c1, s1, c2, s2 = trig
+    w0, w1, w2 = dq
+    d0, d1, d2 = ddq
+    masses, coms, inertias = inertia.as_floats
+    # forward: link 0 (ABAD, about x); the base's acceleration -g, in the link frame
+    gx, gy, gz = gravity
+    a0 = (-gx, -(c0 * gy + s0 * gz), -(c0 * gz - s0 * gy))
+    # link 1 (HIP, about y), its joint at (0, y0, 0) in link 0
+    tx, ty, tz = a0[0], a0[1] - w0 * w0 * y0, a0[2] + d0 * y0
+    a1 = (c1 * tx - s1 * tz, ty, s1 * tx + c1 * tz)
+    omega1 = (c1 * w0, w1, s1 * w0)
+    alpha1 = (c1 * d0 - s1 * w0 * w1, d1, s1 * d0 + c1 * w0 * w1)
+    # link 2 (KNEE, about y), its joint at (0, 0, -l1) in link 1
+    (ox, oy, oz), (bx, by, bz), length = omega1, alpha1, -l1
+    tx = a1[0] + (by + oz * ox) * length
+    ty = a1[1] + (oz * oy - bx) * length
+    tz = a1[2] - (ox * ox + oy * oy) * length
+    a2 = (c2 * tx - s2 * tz, ty, s2 * tx + c2 * tz)
+    px, pz = c2 * ox - s2 * oz, s2 * ox + c2 * oz  # omega1 in link 2
+    omega2 = (px, oy + w2, pz)
+    alpha2 = (c2 * bx - s2 * bz - pz * w2, by + d2, s2 * bx + c2 * bz + px * w2)
+    # backward: wrenches about each joint, the child's carried over into the parent's frame
+    f2, n2 = _link_wrench(omega2, alpha2, a2, masses[2], coms[2], inertias[2])
+    f1, n1 = _link_wrench(omega1, alpha1, a1, masses[1], coms[1], inertias[1])
+    fx, fy, fz = c2 * f2[0] + s2 * f2[2], f2[1], c2 * f2[2] - s2 * f2[0]
+    mx = n1[0] + c2 * n2[0] + s2 * n2[2] - length * fy
+    my = n1[1] + n2[1] + length * fx
+    mz = n1[2] + c2 * n2[2] - s2 * n2[0]
+    fx, fy, fz = f1[0] + fx, f1[1] + fy, f1[2] + fz
+    _, n0 = _link_wrench((w0, 0.0, 0.0), (d0, 0.0, 0.0), a0, masses[0], coms[0], inertias[0])
+    torque0 = n0[0] + c1 * mx + s1 * mz + y0 * (c1 * fz - s1 * fx)
+    return torque0, my, n2[1]
 
 
 def inverse_dynamics(
@@ -89,46 +122,16 @@ def inverse_dynamics(
     """(3,) joint torques [N m] for angles, rates and accelerations (3,), base at rest (RNEA).
 
     ``gravity_body`` is the gravitational acceleration in the base frame {B} [m/s^2] (default
-    (0, 0, -9.81), a level base). Each link frame sits at its joint, rotated by the joint angle.
-    The recursion runs on Python floats (3-vectors as tuples): on 3-vectors numpy's per-call
-    overhead made it 6x slower, and it runs for every swing leg at every servo step.
+    (0, 0, -9.81), a level base). Each link frame sits at its joint, rotated by the joint angle;
+    the recursion is :func:`rnea`.
     """
-    gravity = (0.0, 0.0, -9.81) if gravity_body is None else tuple(float(g) for g in gravity_body)
-    offsets = [tuple(float(x) for x in o) for o in _joint_offsets(leg, robot)]
-    q, dq, ddq = [float(x) for x in q], [float(x) for x in dq], [float(x) for x in ddq]
-    trig = [(math.cos(angle), math.sin(angle)) for angle in q]
-    masses, coms, inertias = inertia.as_floats
-    axes = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 1.0, 0.0))
-    omega, alpha, accel = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), _scale(-1.0, gravity)  # the base, in {B}
-    kinematics = []
-    for i in range(3):
-        c, s = trig[i]
-        joint_rate = _scale(dq[i], axes[i])
-        transport = _add(_add(accel, _cross(alpha, offsets[i])), _cross(omega, _cross(omega, offsets[i])))
-        accel = _to_child(i, c, s, transport)
-        omega_parent = _to_child(i, c, s, omega)
-        alpha = _add(
-            _add(_to_child(i, c, s, alpha), _scale(ddq[i], axes[i])), _cross(omega_parent, joint_rate)
-        )
-        omega = _add(omega_parent, joint_rate)
-        kinematics.append((omega, alpha, accel))
-    torques = np.zeros(3)
-    force, moment = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)  # wrench the child link exerts, child frame
-    for i in (2, 1, 0):
-        omega, alpha, accel = kinematics[i]
-        com, mass, link_inertia = coms[i], masses[i], inertias[i]
-        accel_com = _add(_add(accel, _cross(alpha, com)), _cross(omega, _cross(omega, com)))
-        if i < 2:
-            c, s = trig[i + 1]
-            child_force = _to_parent(i + 1, c, s, force)
-            moment = _add(_to_parent(i + 1, c, s, moment), _cross(offsets[i + 1], child_force))
-            force = child_force
-        inertial_force = _scale(mass, accel_com)
-        force = _add(force, inertial_force)
-        rotational = _add(_matvec(link_inertia, alpha), _cross(omega, _matvec(link_inertia, omega)))
-        moment = _add(_add(moment, rotational), _cross(com, inertial_force))
-        torques[i] = moment[0] if i == 0 else moment[1]  # the joint axis: x for ABAD, y otherwise
-    return torques
+    gravity = (0.0, 0.0, -9.81) if gravity_body is None else np.asarray(gravity_body, dtype=float).tolist()
+    trig = []
+    for angle in np.asarray(q, dtype=float).tolist():
+        trig += (math.cos(angle), math.sin(angle))
+    dq, ddq = np.asarray(dq, dtype=float).tolist(), np.asarray(ddq, dtype=float).tolist()
+    y0 = float(SIDE[leg]) * robot.abad_offset_m
+    return np.array(rnea(y0, robot.thigh_length_m, tuple(trig), dq, ddq, inertia, gravity))
 
 
 def mass_matrix(leg: int, q: np.ndarray, robot: RobotParams, inertia: LegInertia) -> np.ndarray:
