@@ -18,9 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfmpc import so3
 from rfmpc.errors import ConfigError
-from rfmpc.leg import feet_jacobian, feet_position_body
+from rfmpc.leg import feet_position_body, foot_kinematics, leg_geometry
 from rfmpc.robot import RobotParams
 from rfmpc.srb import GRAVITY_WORLD, BodyState
 
@@ -67,29 +66,68 @@ class ComplementaryFilter:
         """Start at a known state; every foot's touchdown point is taken from the current kinematics."""
         self.p = np.array(p_world, dtype=float)
         self.v = np.array(v_world, dtype=float)
-        self._anchors = self.p + self._feet_body(q) @ R_world_from_body.T
-        self._stance = np.ones(4, dtype=bool)
-
-    def _feet_body(self, q: np.ndarray) -> np.ndarray:
-        return feet_position_body(q, self.robot)
+        self._anchors = (self.p + feet_position_body(q, self.robot) @ R_world_from_body.T).tolist()
+        self._stance = [True] * 4
 
     def update(self, imu: ImuReading, q: np.ndarray, dq: np.ndarray, stance: np.ndarray) -> BodyState:
-        """One step with the IMU sample, joint angles and rates (12,), and the legs in stance (4,)."""
+        """One step with the IMU sample, joint angles and rates (12,), and the legs in stance (4,).
+
+        Runs on Python floats (it runs at the IMU rate; on 3-vectors numpy's per-call overhead
+        costs more than the arithmetic).
+        """
         rotation, omega = imu.R_world_from_body, imu.gyro_body
-        feet_body = self._feet_body(q)
-        touchdown = stance & ~self._stance
-        self._anchors[touchdown] = self.p + feet_body[touchdown] @ rotation.T
-        if self.ground_height_m is not None:
-            self._anchors[touchdown, 2] = self.ground_height_m + self.robot.foot_radius_m
-        self._stance = stance.copy()
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation.tolist()
+        angles, rates, in_stance = q.tolist(), dq.tolist(), stance.tolist()
+        px, py, pz = self.p.tolist()
+        l1, l2 = self.robot.thigh_length_m, self.robot.shank_length_m
+        count, feet, leg_rates, anchors = 0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+        for leg, (y0, hip) in enumerate(leg_geometry(self.robot)):
+            if not in_stance[leg]:
+                continue
+            _, foot, j = foot_kinematics(y0, l1, l2, *angles[3 * leg : 3 * leg + 3])
+            rx, ry, rz = hip[0] + foot[0], hip[1] + foot[1], hip[2] + foot[2]  # r: the foot in {B}
+            anchor = self._anchors[leg]
+            if not self._stance[leg]:  # touchdown: the foot's point on the ground, p + R r
+                anchor[0] = px + r00 * rx + r01 * ry + r02 * rz
+                anchor[1] = py + r10 * rx + r11 * ry + r12 * rz
+                anchor[2] = pz + r20 * rx + r21 * ry + r22 * rz
+                if self.ground_height_m is not None:
+                    anchor[2] = self.ground_height_m + self.robot.foot_radius_m
+            w0, w1, w2 = rates[3 * leg : 3 * leg + 3]
+            count += 1
+            feet[0], feet[1], feet[2] = feet[0] + rx, feet[1] + ry, feet[2] + rz
+            leg_rates[0] += j[0] * w0 + j[1] * w1 + j[2] * w2  # J dq
+            leg_rates[1] += j[3] * w0 + j[4] * w1 + j[5] * w2
+            leg_rates[2] += j[6] * w0 + j[7] * w1 + j[8] * w2
+            anchors[0], anchors[1], anchors[2] = (
+                anchors[0] + anchor[0],
+                anchors[1] + anchor[1],
+                anchors[2] + anchor[2],
+            )
+        self._stance = in_stance
         acceleration = rotation @ imu.specific_force_body + GRAVITY_WORLD
-        if stance.any():
-            legs = np.flatnonzero(stance)
-            feet = feet_body[legs]
-            leg_rates = np.einsum("lij,lj->li", feet_jacobian(q, self.robot)[legs], dq.reshape(4, 3)[legs])
-            # mean over the stance feet of omega x r + J dq (the cross product is linear in r)
-            v_enc = -rotation @ (so3.cross(omega, feet.mean(axis=0)) + leg_rates.mean(axis=0))
-            p_enc = (self._anchors[legs] - feet @ rotation.T).mean(axis=0)
+        if count:
+            # means over the stance feet: v_enc = -R (omega x r + J dq), p_enc = anchor - R r (both
+            # linear in r, so the means go inside)
+            rx, ry, rz = (f / count for f in feet)
+            wx, wy, wz = omega.tolist()
+            bx = wy * rz - wz * ry + leg_rates[0] / count
+            by = wz * rx - wx * rz + leg_rates[1] / count
+            bz = wx * ry - wy * rx + leg_rates[2] / count
+            v_enc = np.array(
+                [
+                    -(r00 * bx + r01 * by + r02 * bz),
+                    -(r10 * bx + r11 * by + r12 * bz),
+                    -(r20 * bx + r21 * by + r22 * bz),
+                ]
+            )
+            p_enc = np.array(
+                [
+                    anchors[0] / count - (r00 * rx + r01 * ry + r02 * rz),
+                    anchors[1] / count - (r10 * rx + r11 * ry + r12 * rz),
+                    anchors[2] / count - (r20 * rx + r21 * ry + r22 * rz),
+                ]
+            )
             acceleration = acceleration - self.velocity_gain * (self.v - v_enc)
             position_rate = self.v - self.position_gain * (self.p - p_enc)
         else:  # flight: inertial only

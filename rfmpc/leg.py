@@ -10,6 +10,9 @@ The knee bends backward (knee angle < 0), the branch the inverse kinematics retu
 
 from __future__ import annotations
 
+import math
+from functools import lru_cache
+
 import numpy as np
 
 from rfmpc.errors import ShapeError
@@ -59,6 +62,38 @@ def foot_jacobian(leg: int, q: np.ndarray, robot: RobotParams) -> np.ndarray:
             [c * y - s * z, c * dz_dhip, c * dz_dknee],
         ]
     )
+
+
+@lru_cache(maxsize=16)
+def leg_geometry(robot: RobotParams) -> tuple[tuple[float, tuple[float, float, float]], ...]:
+    """Per leg: (y0 = SIDE[leg] * abad_offset_m, the ABAD axis point in {B} (3 floats)) [m]."""
+    hips = robot.hip_positions_body.tolist()
+    return tuple((float(SIDE[leg]) * robot.abad_offset_m, tuple(hips[leg])) for leg in range(4))
+
+
+def foot_kinematics(y0: float, l1: float, l2: float, q0: float, q1: float, q2: float):
+    """One leg's forward kinematics and Jacobian on Python floats, for the 1 kHz loops (on
+    3-vectors numpy's per-call overhead costs more than the arithmetic).
+
+    Args:
+        y0, l1, l2: the leg plane's offset SIDE[leg] * abad_offset_m (:func:`leg_geometry`), thigh
+            and shank lengths [m].
+        q0, q1, q2: ABAD, HIP and KNEE angles [rad].
+
+    Returns:
+        (cos q0, sin q0, cos q1, sin q1, cos q2, sin q2); the foot relative to the ABAD axis
+        point in {B} (3 floats) [m]; the Jacobian (3, 3) as 9 floats, row-major [m/rad].
+    """
+    c0, s0, c1, s1 = math.cos(q0), math.sin(q0), math.cos(q1), math.sin(q1)
+    c2, s2, c12, s12 = math.cos(q2), math.sin(q2), math.cos(q1 + q2), math.sin(q1 + q2)
+    x, z = -l1 * s1 - l2 * s12, -l1 * c1 - l2 * c12
+    dz1, dz2 = l1 * s1 + l2 * s12, l2 * s12
+    jacobian = (
+        0.0, z, -l2 * c12,
+        -s0 * y0 - c0 * z, -s0 * dz1, -s0 * dz2,
+        c0 * y0 - s0 * z, c0 * dz1, c0 * dz2,
+    )  # fmt: skip
+    return (c0, s0, c1, s1, c2, s2), (x, c0 * y0 - s0 * z, s0 * y0 + c0 * z), jacobian
 
 
 def feet_position_body(q: np.ndarray, robot: RobotParams) -> np.ndarray:

@@ -33,13 +33,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import numpy as np
 
 from rfmpc import so3
 from rfmpc.errors import ConfigError
-from rfmpc.leg import SIDE
+from rfmpc.leg import SIDE, foot_kinematics, leg_geometry
 from rfmpc.leg_dynamics import LegInertia, rnea
 from rfmpc.robot import GRAVITY_MPS2, ActuatorParams, RobotParams
 
@@ -73,32 +73,6 @@ class SwingGains:
         gains = (self.kp, self.kd, self.kp_ff, self.kd_ff)
         if any(len(g) != 3 or not np.isfinite(g).all() or min(g) < 0.0 for g in gains):
             raise ConfigError(f"SwingGains must be three finite non-negative numbers each, got {self!r}")
-
-
-@lru_cache(maxsize=16)
-def _leg_geometry(robot: RobotParams) -> tuple[tuple[float, tuple[float, float, float]], ...]:
-    """Per leg: (y0 = SIDE[leg] * abad_offset_m, the ABAD axis point in {B} (3 floats)) [m]."""
-    hips = robot.hip_positions_body.tolist()
-    return tuple((float(SIDE[leg]) * robot.abad_offset_m, tuple(hips[leg])) for leg in range(4))
-
-
-def _kinematics(y0: float, l1: float, l2: float, q0: float, q1: float, q2: float):
-    """One leg's kinematics of :mod:`rfmpc.leg` on Python floats.
-
-    Returns:
-        (cos q0, sin q0, cos q1, sin q1, cos q2, sin q2); the foot relative to the ABAD axis
-        point in {B} (3 floats) [m]; the Jacobian (3, 3) as 9 floats, row-major [m/rad].
-    """
-    c0, s0, c1, s1 = math.cos(q0), math.sin(q0), math.cos(q1), math.sin(q1)
-    c2, s2, c12, s12 = math.cos(q2), math.sin(q2), math.cos(q1 + q2), math.sin(q1 + q2)
-    x, z = -l1 * s1 - l2 * s12, -l1 * c1 - l2 * c12
-    dz1, dz2 = l1 * s1 + l2 * s12, l2 * s12
-    jacobian = (
-        0.0, z, -l2 * c12,
-        -s0 * y0 - c0 * z, -s0 * dz1, -s0 * dz2,
-        c0 * y0 - s0 * z, c0 * dz1, c0 * dz2,
-    )  # fmt: skip
-    return (c0, s0, c1, s1, c2, s2), (x, c0 * y0 - s0 * z, s0 * y0 + c0 * z), jacobian
 
 
 def _jacobian_rate(y0: float, l1: float, l2: float, trig, dq) -> tuple[float, float, float]:
@@ -159,7 +133,7 @@ def _swing_torques(y0, hip, l1, l2, q, dq, p_des, v_des, a_des, gains, inertia, 
 
     Written out per axis: on 3-vectors, loops and comprehensions cost more than the arithmetic.
     """
-    trig, (x, y, z), j = _kinematics(y0, l1, l2, *q)
+    trig, (x, y, z), j = foot_kinematics(y0, l1, l2, *q)
     j00, j01, j02, j10, j11, j12, j20, j21, j22 = j
     w0, w1, w2 = dq
     ex, ey, ez = p_des[0] - (hip[0] + x), p_des[1] - (hip[1] + y), p_des[2] - (hip[2] + z)
@@ -209,7 +183,7 @@ def swing_leg_torques(
         inertia: the leg's links for eq. 47; None leaves the feed-forward out.
         gravity_body: (3,) gravitational acceleration in {B} [m/s^2].
     """
-    y0, hip = _leg_geometry(robot)[leg]
+    y0, hip = leg_geometry(robot)[leg]
     vectors = (np.asarray(v, dtype=float).tolist() for v in (q, dq, p_des_body, v_des_body, a_des_body))
     return np.array(
         _swing_torques(
@@ -271,12 +245,12 @@ def leg_torques(
     angles, rates, in_stance = q.tolist(), dq.tolist(), stance.tolist()
     l1, l2, limit = robot.thigh_length_m, robot.shank_length_m, actuators.max_torque_Nm
     torques = []
-    for leg, (y0, hip) in enumerate(_leg_geometry(robot)):
+    for leg, (y0, hip) in enumerate(leg_geometry(robot)):
         joints = slice(3 * leg, 3 * leg + 3)
         force, p_leg, v_leg, a_leg = rows[leg], rows[4 + leg], v_rows[leg], rows[12 + leg]
         try:
             if in_stance[leg]:
-                j00, j01, j02, j10, j11, j12, j20, j21, j22 = _kinematics(y0, l1, l2, *angles[joints])[2]
+                j00, j01, j02, j10, j11, j12, j20, j21, j22 = foot_kinematics(y0, l1, l2, *angles[joints])[2]
                 ux, uy, uz = force
                 tau = (
                     -(j00 * ux + j10 * uy + j20 * uz),
