@@ -10,6 +10,8 @@ passed, when the schedule takes over again (the time-based fallback). Implements
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rfmpc.contact import KneeMomentumObserver
@@ -49,9 +51,10 @@ class EventBasedGait:
         self.earliest_progress = float(earliest_progress)
         self.late_timeout_s = float(late_timeout_s)
         self.late_depth_m = float(late_depth_m)
-        self._stance = np.ones(4, dtype=bool)
-        self._scheduled_before = np.ones(4, dtype=bool)
-        self._late_since = np.full(4, np.nan)
+        # per-leg state as Python lists: observe() runs every servo step, leg by leg
+        self._stance = [True] * 4
+        self._scheduled_before = [True] * 4
+        self._late_since = [math.nan] * 4
         self.touchdown_times: list[tuple[int, float, str]] = []
         """(leg, time, "early" | "on_time" | "late" | "timeout") of every touchdown, for evaluation."""
 
@@ -67,16 +70,15 @@ class EventBasedGait:
 
     def observe(self, t_s: float, dq_knee: np.ndarray, tau_knee: np.ndarray) -> np.ndarray:
         """Advance the observer and the per-leg states with the knee rates and torques (4,); (4,) stance."""
-        self.observer.update(dq_knee, tau_knee)
-        scheduled = self.schedule.in_stance(t_s)
-        progress = self.schedule.swing_progress(t_s)
-        detected = np.abs(self.observer.residual) > self.threshold_Nm
+        detected = (np.abs(self.observer.update(dq_knee, tau_knee)) > self.threshold_Nm).tolist()
+        scheduled = self.schedule.in_stance(t_s).tolist()
+        progress = self.schedule.swing_progress(t_s).tolist()
         for leg in range(4):
             if self._stance[leg]:
                 if self._scheduled_before[leg] and not scheduled[leg]:  # scheduled lift-off
                     self._stance[leg] = False
             elif scheduled[leg]:  # the scheduled swing is over: on time or late
-                if np.isnan(self._late_since[leg]):
+                if math.isnan(self._late_since[leg]):
                     self._late_since[leg] = t_s
                 waited = t_s - self._late_since[leg]
                 if detected[leg] or waited >= self.late_timeout_s:
@@ -85,16 +87,16 @@ class EventBasedGait:
             elif progress[leg] >= self.earliest_progress and detected[leg]:
                 self._land(leg, t_s, "early")
         self._scheduled_before = scheduled
-        return self._stance.copy()
+        return np.array(self._stance)
 
     def _land(self, leg: int, t_s: float, kind: str) -> None:
         self._stance[leg] = True
-        self._late_since[leg] = np.nan
+        self._late_since[leg] = math.nan
         self.touchdown_times.append((leg, t_s, kind))
 
     def in_stance(self, t_s: float) -> np.ndarray:
         """(4,) the legs in stance now (as of the last :meth:`observe`)."""
-        return self._stance.copy()
+        return np.array(self._stance)
 
     def swing_progress(self, t_s: float) -> np.ndarray:
         """(4,) scheduled swing progress on swing legs, 1 on late legs, 0 on stance legs."""
@@ -103,7 +105,7 @@ class EventBasedGait:
 
     def late_legs(self, t_s: float) -> np.ndarray:
         """(4,) bool swing legs whose scheduled swing has ended (their target goes below ground)."""
-        return ~self._stance & self.schedule.in_stance(t_s)
+        return ~np.array(self._stance) & self.schedule.in_stance(t_s)
 
     def contact_schedule(self, t_s: float, n_steps: int, dt_s: float) -> np.ndarray:
         """(n_steps, 4): the current event state now, the schedule afterwards."""

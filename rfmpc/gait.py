@@ -198,6 +198,7 @@ class GaitSchedule:
         self._first_liftoff = self._starts + self._stance
         # Duration of the (lengthened) first stance [t0, c_i + T_st); > 0 unless always_stance.
         self._first_stance = self._first_liftoff - self._t0
+        self._last_time, self._last_dwell = math.nan, None  # the latest float-time _dwell
 
     @property
     def params(self) -> GaitParams:
@@ -242,7 +243,9 @@ class GaitSchedule:
         ``m = local mod T`` for ``local >= 0``, 0 before the cycle start; the leg is in stance iff
         ``m < T_st``, and ``m - eps`` is the true time into the current cycle.
         """
-        if isinstance(t, float):  # the hot path of the servo loop: skip the array round trip
+        if isinstance(t, float):  # the hot path of the servo loop: no array round trip, and the
+            if t == self._last_time:  # servo step's several queries at one time share one result
+                return self._last_dwell
             if not math.isfinite(t):
                 raise ConfigError(f"t must be finite, got {t!r}")
             tt = np.float64(t)
@@ -250,6 +253,9 @@ class GaitSchedule:
             tt = _check_finite_time(t, "t")[..., None]
         local = tt - self._starts + TIME_EPS_S
         m = np.mod(np.maximum(local, 0.0), self._period)
+        if isinstance(t, float):
+            local.flags.writeable = m.flags.writeable = False  # shared by later queries
+            self._last_time, self._last_dwell = t, (tt, local, m)
         return tt, local, m
 
     def in_stance(self, t: ArrayLike) -> np.ndarray:

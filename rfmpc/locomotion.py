@@ -31,7 +31,7 @@ from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReferen
 from rfmpc.robot import ActuatorParams, RobotParams
 from rfmpc.so3 import rot_y, rot_z
 from rfmpc.srb import BodyState
-from rfmpc.swing import swing_foot_state
+from rfmpc.swing import swing_foot_point
 
 PHASE_RATE_STEP_S = 1e-6
 """Finite-difference step for the swing phase rate ds/dt of any :class:`ContactPlan` [s]."""
@@ -324,17 +324,21 @@ class LocomotionController:
         self, t_s: float, progress: np.ndarray, rate: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`swing_targets` with the swing progress (4,) and its rate (4,) [1/s] at ``t_s`` given."""
-        position, velocity, acceleration = swing_foot_state(
-            self._liftoff, self._footholds, progress, rate, self.swing_height_m, self.touchdown_depth_m
-        )
+        position, velocity, acceleration = self._feet.tolist(), [[0.0] * 3] * 4, [[0.0] * 3] * 4
+        stance = self.gait.in_stance(t_s).tolist()
         late_legs = getattr(self.gait, "late_legs", None)  # event-based gaits: reach for the ground
-        if late_legs is not None:
-            position[late_legs(t_s), 2] -= self.gait.late_depth_m
-        stance = self.gait.in_stance(t_s)
-        position[stance] = self._feet[stance]
-        velocity[stance] = 0.0
-        acceleration[stance] = 0.0
-        return position, velocity, acceleration
+        late = late_legs(t_s).tolist() if late_legs is not None else [False] * 4
+        liftoff, footholds = self._liftoff.tolist(), self._footholds.tolist()
+        progress, rate = progress.tolist(), rate.tolist()
+        height, depth = self.swing_height_m, self.touchdown_depth_m
+        for leg in range(4):
+            if stance[leg]:
+                continue
+            p, velocity[leg], acceleration[leg] = swing_foot_point(
+                liftoff[leg], footholds[leg], progress[leg], rate[leg], height, depth
+            )
+            position[leg] = (p[0], p[1], p[2] - self.gait.late_depth_m) if late[leg] else p
+        return np.array(position), np.array(velocity), np.array(acceleration)
 
     def _plan_footholds(
         self, state: BodyState, reference: HorizonReference, progress: np.ndarray, rate: np.ndarray

@@ -7,11 +7,11 @@ desired forces and contacts at k = 0..N-1 (the force u_k acts over [t_k, t_k+1))
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from rfmpc import so3
 from rfmpc.errors import ConfigError
 from rfmpc.robot import GRAVITY_MPS2, RobotParams
 
@@ -130,19 +130,36 @@ class VelocityRampReference:
         )
         return velocity, yaw_rate
 
+    def _straight(self, tau: np.ndarray):
+        """:meth:`_integrate` without turning, in closed form at the times ``tau`` (n,) after now.
+
+        The heading-frame velocity moves along the gap to the command at the ramp's acceleration a
+        until it is reached (after T = |gap| / a), so with c = min(tau, T) the velocity is
+        v0 + a c e and the distance travelled v0 tau + a c (tau - c / 2) e (e = gap / |gap|).
+        """
+        vx0, vy0 = self._v_heading.tolist()
+        gx, gy = self.command.vx - vx0, self.command.vy - vy0
+        gap = math.hypot(gx, gy)
+        ex, ey = (gx / gap, gy / gap) if gap > 0.0 else (0.0, 0.0)
+        c = np.minimum(tau, gap / self._accel)
+        gained, travelled = self._accel * c, self._accel * c * (tau - 0.5 * c)
+        velocity = np.stack([vx0 + ex * gained, vy0 + ey * gained], axis=1)
+        shift_x, shift_y = vx0 * tau + ex * travelled, vy0 * tau + ey * travelled
+        cos_yaw, sin_yaw = math.cos(self._yaw), math.sin(self._yaw)
+        rotate = np.array([[cos_yaw, sin_yaw], [-sin_yaw, cos_yaw]])  # row vectors times Rz(yaw)^T
+        xy = self._xy + np.stack([shift_x, shift_y], axis=1) @ rotate
+        yaw = np.full(tau.shape, self._yaw)
+        return xy, yaw, velocity @ rotate, np.zeros(tau.shape), velocity
+
     def _integrate(self, duration: float, intervals: int):
         """(xy, yaw, v_world, yaw_rate, v_heading) at the ``intervals`` + 1 equally spaced times of
-        [0, duration]: trapezoidal integration, exact without turning, else on a <= 1 ms grid."""
+        [0, duration]: exact without turning (:meth:`_straight`), else the trapezoidal rule on a
+        <= 1 ms grid."""
         samples_at = np.linspace(0.0, duration, intervals + 1)
         if self._yaw_rate == 0.0 and self.command.yaw_rate == 0.0:
-            # No turning: the velocity is piecewise linear in time with one kink (the ramp's end),
-            # so the trapezoidal rule on the sample times plus the kink is exact.
-            gap = np.hypot(self.command.vx - self._v_heading[0], self.command.vy - self._v_heading[1])
-            kink = gap / self._accel
-            grid = np.union1d(samples_at, [kink]) if 0.0 < kink < duration else samples_at
-        else:
-            per_interval = max(1, int(np.ceil(duration / (intervals * _SUBSTEP_S) - 1e-9)))
-            grid = np.linspace(0.0, duration, intervals * per_interval + 1)
+            return self._straight(samples_at)
+        per_interval = max(1, int(np.ceil(duration / (intervals * _SUBSTEP_S) - 1e-9)))
+        grid = np.linspace(0.0, duration, intervals * per_interval + 1)
         velocity, yaw_rate = self._profile(grid)
         step = np.diff(grid)
         yaw = self._yaw + np.concatenate(([0.0], np.cumsum(0.5 * step * (yaw_rate[1:] + yaw_rate[:-1]))))
@@ -153,7 +170,7 @@ class VelocityRampReference:
         xy = self._xy + np.concatenate(
             (np.zeros((1, 2)), np.cumsum(0.5 * step[:, None] * (v_world[1:] + v_world[:-1]), axis=0))
         )
-        samples = np.searchsorted(grid, samples_at)
+        samples = slice(None, None, per_interval)
         return xy[samples], yaw[samples], v_world[samples], yaw_rate[samples], velocity[samples]
 
     def advance(self, t_s: float) -> None:
@@ -178,7 +195,10 @@ class VelocityRampReference:
         p[:, 2] = self._height
         v = np.zeros((n + 1, 3))
         v[:, :2] = v_world
-        rotations = np.stack([so3.rot_z(angle) for angle in yaw])
+        rotations = np.zeros((n + 1, 3, 3))
+        c, s = np.cos(yaw), np.sin(yaw)
+        rotations[:, 0, 0], rotations[:, 0, 1], rotations[:, 1, 0], rotations[:, 1, 1] = c, -s, s, c
+        rotations[:, 2, 2] = 1.0  # Rz(yaw)
         omega = np.zeros((n + 1, 3))
         omega[:, 2] = yaw_rate
         return HorizonReference(

@@ -51,6 +51,8 @@ class RobotParams:
     friction_coefficient: float = 1.0
     foot_radius_m: float = 0.01
     _inertia: np.ndarray = field(init=False, repr=False, compare=False)
+    _hips: np.ndarray = field(init=False, repr=False, compare=False)
+    _shoulders: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         positive = {
@@ -70,31 +72,35 @@ class RobotParams:
             )
         if self.abad_offset_m < 0.0 or self.friction_coefficient < 0.0 or self.foot_radius_m < 0.0:
             raise ConfigError("RobotParams.abad_offset_m, friction_coefficient, foot_radius_m must be >= 0")
-        object.__setattr__(self, "_inertia", np.diag(np.asarray(self.inertia_body, dtype=float)))
+        half_l, half_w = 0.5 * self.body_length_m, 0.5 * self.body_width_m
+        hips = np.array(
+            [[half_l, half_w, 0.0], [half_l, -half_w, 0.0], [-half_l, half_w, 0.0], [-half_l, -half_w, 0.0]]
+        )
+        shoulders = hips + np.outer([1.0, -1.0, 1.0, -1.0], [0.0, self.abad_offset_m, 0.0])
+        for name, value in (
+            ("_inertia", np.diag(np.asarray(self.inertia_body, dtype=float))), ("_hips", hips),
+            ("_shoulders", shoulders),
+        ):  # fmt: skip
+            value.flags.writeable = False
+            object.__setattr__(self, name, value)
 
     @property
     def inertia_matrix(self) -> np.ndarray:
-        """(3, 3) body-frame inertia tensor I_B [kg m^2] (a read-only view, do not modify)."""
+        """(3, 3) body-frame inertia tensor I_B [kg m^2] (read-only)."""
         return self._inertia
 
     @property
     def hip_positions_body(self) -> np.ndarray:
-        """(4, 3) ABAD-axis positions in {B} relative to the CoM [m], order FL, FR, HL, HR [C]."""
-        half_l, half_w = 0.5 * self.body_length_m, 0.5 * self.body_width_m
-        return np.array(
-            [[half_l, half_w, 0.0], [half_l, -half_w, 0.0], [-half_l, half_w, 0.0], [-half_l, -half_w, 0.0]]
-        )
+        """(4, 3) ABAD-axis positions in {B} relative to the CoM [m], order FL, FR, HL, HR [C] (read-only)."""
+        return self._hips
 
     @property
     def shoulder_positions_body(self) -> np.ndarray:
         """(4, 3) hip positions including the ABAD offset, in {B} [m]: the points above the feet.
 
-        This is the ``p_hip`` of the capture-point heuristic (eq. 50) in the authors' code.
+        This is the ``p_hip`` of the capture-point heuristic (eq. 50) in the authors' code (read-only).
         """
-        side = np.array([1.0, -1.0, 1.0, -1.0])
-        offset = np.zeros((4, 3))
-        offset[:, 1] = side * self.abad_offset_m
-        return self.hip_positions_body + offset
+        return self._shoulders
 
     def nominal_feet_world(self, p_com_world: np.ndarray | None = None) -> np.ndarray:
         """(4, 3) feet directly below the shoulders on the ground z = 0, for a level body [m]."""

@@ -59,6 +59,37 @@ def swing_control_points(
     return points
 
 
+def swing_foot_point(p0, p1, s: float, rate: float, height_m: float, touchdown_depth_m: float = 0.0):
+    """Desired position, velocity and acceleration of one swing foot in {S}, on Python floats (the
+    servo loop evaluates it every step for each swing leg).
+
+    The curve of :func:`swing_control_points` in closed form: with m(s) = B3 + B4 + B5 =
+    10 s^3 - 15 s^4 + 6 s^5 (the minimum-jerk step) and the bump b(s) = B2 + B3 = 10 s^2 (1 - s)^2,
+
+        p(s) = p0 + (p1 - p0) m(s) + e_z (c h b(s) - d s^5).
+
+    Args:
+        p0, p1: lift-off point and foothold, three floats each [m].
+        s: swing phase, clipped to [0, 1] (0 at lift-off, 1 at touchdown).
+        rate: ds/dt = 1 / T_sw [1/s]; 0 holds the foot still on its curve.
+        height_m, touchdown_depth_m: as in :func:`swing_control_points` (not checked here).
+
+    Returns:
+        (p [m], v [m/s], a [m/s^2]), three floats each.
+    """
+    s = min(max(s, 0.0), 1.0)
+    s2, r = s * s, 1.0 - s
+    s3 = s2 * s
+    m = s3 * (10.0 - 15.0 * s + 6.0 * s2)
+    dm, ddm = 30.0 * s2 * r * r * rate, 60.0 * s * (1.0 - 3.0 * s + 2.0 * s2) * rate * rate
+    bump, depth = APEX_FACTOR * height_m, touchdown_depth_m
+    dx, dy, dz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+    z = p0[2] + dz * m + bump * 10.0 * s2 * r * r - depth * s3 * s2
+    vz = dz * dm + (bump * 20.0 * s * r * (1.0 - 2.0 * s) - 5.0 * depth * s2 * s2) * rate
+    az = dz * ddm + (bump * 20.0 * (1.0 - 6.0 * s + 6.0 * s2) - 20.0 * depth * s3) * rate * rate
+    return (p0[0] + dx * m, p0[1] + dy * m, z), (dx * dm, dy * dm, vz), (dx * ddm, dy * ddm, az)
+
+
 def swing_foot_state(
     liftoff_world: np.ndarray,
     foothold_world: np.ndarray,
@@ -67,45 +98,20 @@ def swing_foot_state(
     height_m: float,
     touchdown_depth_m: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Desired position, velocity and acceleration of K swing feet in {S}.
-
-    The curve of :func:`swing_control_points` in closed form (it runs every servo step): with
-    m(s) = B3 + B4 + B5 = 10 s^3 - 15 s^4 + 6 s^5 (the minimum-jerk step) and the bump
-    b(s) = B2 + B3 = 10 s^2 (1 - s)^2,
-
-        p(s) = p0 + (p1 - p0) m(s) + e_z (c h b(s) - d s^5).
+    """:func:`swing_foot_point` of K swing feet, checked: (p [m], v [m/s], a [m/s^2]) in {S}, each (K, 3).
 
     Args:
         liftoff_world, foothold_world, height_m, touchdown_depth_m: as in :func:`swing_control_points`.
         progress: (K,) swing phase s, clipped to [0, 1] (0 at lift-off, 1 at touchdown).
         phase_rate_hz: (K,) ds/dt = 1 / T_sw [1/s]; 0 holds the foot still on its curve.
-
-    Returns:
-        (p [m], v [m/s], a [m/s^2]), each (K, 3).
     """
     p0, p1 = _checked(liftoff_world, foothold_world, height_m, touchdown_depth_m)
-    s = np.clip(np.asarray(progress, dtype=float), 0.0, 1.0)
+    s = np.asarray(progress, dtype=float)
     rate = np.asarray(phase_rate_hz, dtype=float)
     if s.shape != p0.shape[:1] or rate.shape != s.shape:
         raise ShapeError(f"progress, phase_rate_hz must be ({p0.shape[0]},), got {s.shape}, {rate.shape}")
-    s2 = s * s
-    s3 = s2 * s
-    step = p1 - p0
-    bump, depth = APEX_FACTOR * height_m, touchdown_depth_m
-    m, dm, ddm = (
-        s3 * (10.0 - 15.0 * s + 6.0 * s2),
-        30.0 * s2 * (1.0 - s) ** 2,
-        60.0 * s * (1.0 - 3.0 * s + 2.0 * s2),
-    )
-    b, db, ddb = (
-        10.0 * s2 * (1.0 - s) ** 2,
-        20.0 * s * (1.0 - s) * (1.0 - 2.0 * s),
-        20.0 * (1.0 - 6.0 * s + 6.0 * s2),
-    )
-    position = p0 + step * m[:, None]
-    velocity = step * (dm * rate)[:, None]
-    acceleration = step * (ddm * rate * rate)[:, None]
-    position[:, 2] += bump * b - depth * s3 * s2
-    velocity[:, 2] += (bump * db - 5.0 * depth * s2 * s2) * rate
-    acceleration[:, 2] += (bump * ddb - 20.0 * depth * s3) * rate * rate
-    return position, velocity, acceleration
+    feet = [
+        swing_foot_point(*args, height_m, touchdown_depth_m)
+        for args in zip(p0.tolist(), p1.tolist(), s.tolist(), rate.tolist())
+    ]
+    return tuple(np.array([foot[k] for foot in feet]).reshape(-1, 3) for k in range(3))
