@@ -400,7 +400,7 @@ class PantherEnv(gymnasium.Env):
             sim.step(torques, None if self.push is None else self.push.force_at(t))
             self._step_count += 1
             self._t = self._step_count * PHYSICS_DT_S
-            m = sim.measure()
+            m = sim.measure(contacts=False)
             self._q, self._dq = m.q, m.dq
             if self.state_source == "estimator":
                 acceleration = (m.body.v_com_world - self._truth.v_com_world) / PHYSICS_DT_S

@@ -60,13 +60,14 @@ class Measurement:
         q: (12,) joint angles [rad], legs FL, FR, HL, HR x (ABAD, HIP, KNEE).
         dq: (12,) joint rates [rad/s].
         foot_contact: (4,) bool, a foot touches the ground (simulation only; the controller does
-            not use it, it is for evaluation and for tests of contact detection).
+            not use it, it is for evaluation and for tests of contact detection); None when
+            measured without contacts.
     """
 
     body: BodyState
     q: np.ndarray
     dq: np.ndarray
-    foot_contact: np.ndarray
+    foot_contact: np.ndarray | None
 
 
 class PyBulletPanther:
@@ -103,6 +104,11 @@ class PyBulletPanther:
             self.client = bullet_client.BulletClient(
                 connection_mode=pybullet.GUI if render else pybullet.DIRECT
             )
+        # the calls of every physics step, bound once: BulletClient builds a partial at each access
+        client = self.client
+        self._joint_motors, self._step_simulation = client.setJointMotorControlArray, client.stepSimulation
+        self._base_pose, self._base_velocity = client.getBasePositionAndOrientation, client.getBaseVelocity
+        self._joint_states = client.getJointStates
         self._scenery: list[Callable[[], None]] = []
         self._build_world()
         self._built_fresh = True
@@ -190,19 +196,19 @@ class PyBulletPanther:
         self.t = 0.0
         return self.measure()
 
-    def measure(self) -> Measurement:
-        """The current measurement."""
-        client = self.client
-        position, orientation = client.getBasePositionAndOrientation(self.body_id)
-        velocity, omega_world = client.getBaseVelocity(self.body_id)
+    def measure(self, contacts: bool = True) -> Measurement:
+        """The current measurement; ``contacts=False`` leaves ``foot_contact`` None (a query the
+        controller never needs, skipped in the env's 1 kHz loop)."""
+        position, orientation = self._base_pose(self.body_id)
+        velocity, omega_world = self._base_velocity(self.body_id)
         rotation = rotation_from_quaternion(orientation)
-        states = client.getJointStates(self.body_id, self.joint_ids)
-        q = np.array([s[0] for s in states])
-        dq = np.array([s[1] for s in states])
-        contacts = client.getContactPoints(self.body_id, self.ground)
-        touching = {c[3] for c in contacts}
+        q, dq = np.array([state[:2] for state in self._joint_states(self.body_id, self.joint_ids)]).T.copy()
+        touching = None
+        if contacts:
+            feet = {c[3] for c in self.client.getContactPoints(self.body_id, self.ground)}
+            touching = np.array([foot in feet for foot in self.foot_ids])
         body = BodyState(np.array(position), np.array(velocity), rotation, rotation.T @ np.array(omega_world))
-        return Measurement(body, q, dq, np.array([foot in touching for foot in self.foot_ids]))
+        return Measurement(body, q, dq, touching)
 
     def show(self, body: BodyState, q: np.ndarray) -> None:
         """Pose the robot (base state and (12,) joint angles) without simulating, for rendering."""
@@ -229,13 +235,16 @@ class PyBulletPanther:
 
     def step(self, torques: np.ndarray, external_force_world: np.ndarray | None = None) -> None:
         """Apply (12,) joint torques [N m], and a (3,) force [N] at the base CoM if given, for one step."""
-        self.client.setJointMotorControlArray(
-            self.body_id, self.joint_ids, pybullet.TORQUE_CONTROL, forces=torques
+        self._joint_motors(
+            self.body_id,
+            self.joint_ids,
+            pybullet.TORQUE_CONTROL,
+            forces=np.asarray(torques, dtype=float).tolist(),
         )
         if external_force_world is not None:
             position = self.client.getBasePositionAndOrientation(self.body_id)[0]
             self.client.applyExternalForce(
                 self.body_id, -1, [float(f) for f in external_force_world], position, pybullet.WORLD_FRAME
             )
-        self.client.stepSimulation()
+        self._step_simulation()
         self.t += self.physics_dt_s

@@ -41,6 +41,6 @@ def capture_point_footholds(
         v_shoulders - v_des
     )
     footholds = shoulders_world.copy()
-    footholds[:, :2] += np.clip(step[:, :2], -max_step_m, max_step_m)
+    footholds[:, :2] += np.minimum(np.maximum(step[:, :2], -max_step_m), max_step_m)  # (np.clip is slower)
     footholds[:, 2] = 0.0
     return footholds

@@ -284,7 +284,7 @@ class GaitSchedule:
         if self._params.always_stance:
             return np.zeros((*np.shape(_check_finite_time(t, "t")), N_LEGS))
         _, _, m = self._dwell(t)
-        progress = np.clip((m - TIME_EPS_S - self._stance) / self._swing, 0.0, 1.0)
+        progress = np.minimum(np.maximum((m - TIME_EPS_S - self._stance) / self._swing, 0.0), 1.0)
         return np.where(m < self._stance, 0.0, progress)
 
     def stance_progress(self, t: ArrayLike) -> np.ndarray:

@@ -130,8 +130,9 @@ class VelocityRampReference:
         )
         return velocity, yaw_rate
 
-    def _straight(self, tau: np.ndarray):
-        """:meth:`_integrate` without turning, in closed form at the times ``tau`` (n,) after now.
+    def _straight(self, tau: float) -> tuple[float, float, float, float, float, float]:
+        """(x, y, v_x, v_y in {S}, v_x, v_y in the heading frame) ``tau`` seconds after now, without
+        turning: in closed form, on floats.
 
         The heading-frame velocity moves along the gap to the command at the ramp's acceleration a
         until it is reached (after T = |gap| / a), so with c = min(tau, T) the velocity is
@@ -141,23 +142,29 @@ class VelocityRampReference:
         gx, gy = self.command.vx - vx0, self.command.vy - vy0
         gap = math.hypot(gx, gy)
         ex, ey = (gx / gap, gy / gap) if gap > 0.0 else (0.0, 0.0)
-        c = np.minimum(tau, gap / self._accel)
+        c = min(tau, gap / self._accel)
         gained, travelled = self._accel * c, self._accel * c * (tau - 0.5 * c)
-        velocity = np.stack([vx0 + ex * gained, vy0 + ey * gained], axis=1)
-        shift_x, shift_y = vx0 * tau + ex * travelled, vy0 * tau + ey * travelled
+        vx, vy = vx0 + ex * gained, vy0 + ey * gained
+        dx, dy = vx0 * tau + ex * travelled, vy0 * tau + ey * travelled
         cos_yaw, sin_yaw = math.cos(self._yaw), math.sin(self._yaw)
-        rotate = np.array([[cos_yaw, sin_yaw], [-sin_yaw, cos_yaw]])  # row vectors times Rz(yaw)^T
-        xy = self._xy + np.stack([shift_x, shift_y], axis=1) @ rotate
-        yaw = np.full(tau.shape, self._yaw)
-        return xy, yaw, velocity @ rotate, np.zeros(tau.shape), velocity
+        x, y = self._xy.tolist()
+        return (
+            x + cos_yaw * dx - sin_yaw * dy, y + sin_yaw * dx + cos_yaw * dy,
+            cos_yaw * vx - sin_yaw * vy, sin_yaw * vx + cos_yaw * vy, vx, vy,
+        )  # fmt: skip
+
+    def _turning(self) -> bool:
+        """Whether the yaw rate is, or is going to be, non-zero."""
+        return not (self._yaw_rate == 0.0 and self.command.yaw_rate == 0.0)
 
     def _integrate(self, duration: float, intervals: int):
         """(xy, yaw, v_world, yaw_rate, v_heading) at the ``intervals`` + 1 equally spaced times of
         [0, duration]: exact without turning (:meth:`_straight`), else the trapezoidal rule on a
         <= 1 ms grid."""
-        samples_at = np.linspace(0.0, duration, intervals + 1)
-        if self._yaw_rate == 0.0 and self.command.yaw_rate == 0.0:
-            return self._straight(samples_at)
+        if not self._turning():
+            rows = np.array([self._straight(duration * k / intervals) for k in range(intervals + 1)])
+            yaw = np.full(intervals + 1, self._yaw)
+            return rows[:, 0:2], yaw, rows[:, 2:4], np.zeros(intervals + 1), rows[:, 4:6]
         per_interval = max(1, int(np.ceil(duration / (intervals * _SUBSTEP_S) - 1e-9)))
         grid = np.linspace(0.0, duration, intervals * per_interval + 1)
         velocity, yaw_rate = self._profile(grid)
@@ -179,6 +186,10 @@ class VelocityRampReference:
             raise ConfigError(f"VelocityRampReference time went backwards: {t_s} < {self._t}")
         duration = t_s - self._t
         if duration <= 0.0:
+            return
+        if not self._turning():
+            x, y, _, _, vx, vy = self._straight(duration)
+            self._xy, self._v_heading, self._t = np.array([x, y]), np.array([vx, vy]), float(t_s)
             return
         xy, yaw, _, yaw_rate, v_heading = self._integrate(duration, 1)
         self._xy, self._yaw = xy[-1], float(yaw[-1])
