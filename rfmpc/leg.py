@@ -162,7 +162,22 @@ def feet_world(
     p_com_world: np.ndarray, R_world_from_body: np.ndarray, q: np.ndarray, robot: RobotParams
 ) -> np.ndarray:
     """(4, 3) ground-contact points of the feet in {S}: kinematics to the foot sphere centre, then
-    ``foot_radius_m`` straight down (the contact point on level ground)."""
-    feet = p_com_world + feet_position_body(q, robot) @ R_world_from_body.T
-    feet[:, 2] -= robot.foot_radius_m
-    return feet
+    ``foot_radius_m`` straight down (the contact point on level ground). On floats: the servo loop
+    calls it every step."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R_world_from_body, dtype=float).tolist()
+    px, py, pz = np.asarray(p_com_world, dtype=float).tolist()
+    pz -= robot.foot_radius_m
+    angles = np.asarray(q, dtype=float).tolist()
+    l1, l2 = robot.thigh_length_m, robot.shank_length_m
+    feet = []
+    for leg, (y0, hip) in enumerate(leg_geometry(robot)):
+        _, (x, y, z), _ = foot_kinematics(y0, l1, l2, *angles[3 * leg : 3 * leg + 3])
+        x, y, z = hip[0] + x, hip[1] + y, hip[2] + z
+        feet.append(
+            (
+                px + r00 * x + r01 * y + r02 * z,
+                py + r10 * x + r11 * y + r12 * z,
+                pz + r20 * x + r21 * y + r22 * z,
+            )
+        )
+    return np.array(feet)

@@ -63,3 +63,30 @@ def test_vectorised_kinematics_equal_the_per_leg_functions():
             np.testing.assert_allclose(
                 jacobians[leg], foot_jacobian(leg, q[3 * leg : 3 * leg + 3], PANTHER), atol=1e-15
             )
+
+
+def test_float_kinematics_equal_the_array_functions():
+    from rfmpc.leg import foot_kinematics, leg_geometry
+
+    rng = np.random.default_rng(6)
+    for leg, q in random_configurations(rng, 100):
+        y0, hip = leg_geometry(PANTHER)[leg]
+        trig, foot, jacobian = foot_kinematics(y0, PANTHER.thigh_length_m, PANTHER.shank_length_m, *q)
+        np.testing.assert_allclose(
+            np.array(hip) + foot,
+            PANTHER.hip_positions_body[leg] + foot_position_leg(leg, q, PANTHER),
+            atol=1e-15,
+        )
+        np.testing.assert_allclose(np.reshape(jacobian, (3, 3)), foot_jacobian(leg, q, PANTHER), atol=1e-15)
+        np.testing.assert_allclose(trig, np.stack([np.cos(q), np.sin(q)], axis=1).reshape(-1), atol=1e-15)
+
+
+def test_feet_world_puts_the_body_frame_feet_in_the_world_and_drops_the_foot_radius():
+    from rfmpc import so3
+    from rfmpc.leg import feet_position_body, feet_world
+
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q, rotation, p_com = rng.uniform(-1.5, 1.5, 12), so3.exp(rng.normal(size=3)), rng.normal(size=3)
+        expected = p_com + feet_position_body(q, PANTHER) @ rotation.T - [0.0, 0.0, PANTHER.foot_radius_m]
+        np.testing.assert_allclose(feet_world(p_com, rotation, q, PANTHER), expected, atol=1e-15)
