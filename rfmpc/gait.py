@@ -179,7 +179,8 @@ class GaitSchedule:
     """The gait FSM of one gait started at ``t0_s``: per-leg contact state and phase at any time.
 
     All query methods take an absolute time ``t`` [s]: a scalar gives (4,) arrays (order FL, FR, HL,
-    HR); an array of shape S gives arrays of shape S + (4,). No state is kept between calls.
+    HR); an array of shape S gives arrays of shape S + (4,). Results depend on ``t`` alone (the latest
+    float time is memoised for the servo loop, which asks several times per step).
 
     Args:
         params: the gait timing.
