@@ -7,6 +7,7 @@ Inputs: ground-reaction forces (4, 3) in {S} [N] applied at world-frame feet (4,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,6 +90,29 @@ def srb_accelerations(
     return p_ddot, omega_dot
 
 
+def _cross(a, b) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _rotate(theta, v) -> tuple[float, float, float]:
+    """exp(hat(theta)) v on floats: Rodrigues' formula v + (sin t / t) theta x v + ((1 - cos t) / t^2)
+    theta x (theta x v), t = |theta|, with Taylor series below t = 1e-4."""
+    t2 = theta[0] * theta[0] + theta[1] * theta[1] + theta[2] * theta[2]
+    if t2 < 1e-8:
+        a, b = 1.0 - t2 / 6.0 + t2 * t2 / 120.0, 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+    else:
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    c = _cross(theta, v)
+    d = _cross(theta, c)
+    return v[0] + a * c[0] + b * d[0], v[1] + a * c[1] + b * d[1], v[2] + a * c[2] + b * d[2]
+
+
+def _plus(x, k: float, y) -> tuple[float, float, float]:
+    """x + k y for 3-vectors of floats."""
+    return x[0] + k * y[0], x[1] + k * y[1], x[2] + k * y[2]
+
+
 def rk4_step(
     state: BodyState,
     forces_world: np.ndarray,
@@ -102,34 +126,46 @@ def rk4_step(
     The orientation is integrated in exponential coordinates theta about the start rotation,
     R = R0 exp(theta^), with theta_dot = dexp^-1_{-theta}(omega) (body-frame omega) truncated
     after the theta^2 term, which keeps the scheme fourth order. Feet, forces and the external
-    wrench are held over dt [s]; the dynamics are eq. 4, as :func:`srb_accelerations`.
+    wrench are held over dt [s]; the dynamics are eq. 4, as :func:`srb_accelerations`. The stages
+    run on Python floats (the SRB plant takes a step per held input).
     """
     # Held inputs: sum_i r_i x u_i = sum_i p_f,i x u_i - p x sum_i u_i, so only p x F varies.
-    feet_force = forces_world.sum(axis=0)
-    torque_feet = so3.cross(p_feet_world, forces_world).sum(axis=0)
-    total_force = feet_force if external is None else feet_force + external.force_world
-    inertia = np.asarray(robot.inertia_body, dtype=float)
-    p_ddot = total_force / robot.mass_kg + GRAVITY_WORLD
+    feet_force = forces_world.sum(axis=0).tolist()
+    torque_feet = so3.cross(p_feet_world, forces_world).sum(axis=0).tolist()
+    total_force = feet_force if external is None else _plus(feet_force, 1.0, external.force_world.tolist())
+    inertia = tuple(float(i) for i in robot.inertia_body)
+    p_ddot = _plus(GRAVITY_WORLD.tolist(), 1.0 / robot.mass_kg, total_force)
     r0 = state.R_world_from_body
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r0.tolist()
+    if external is not None:
+        point, push = external.point_body.tolist(), external.force_world.tolist()
 
     def derivative(p, theta, omega):
-        rotation = r0 @ so3.exp(theta)
-        torque = torque_feet - so3.cross(p, feet_force)
+        torque = _plus(torque_feet, -1.0, _cross(p, feet_force))  # in {S}
         if external is not None:
-            torque = torque + so3.cross(rotation @ external.point_body, external.force_world)
-        omega_dot = (rotation.T @ torque - so3.cross(omega, inertia * omega)) / inertia
-        twist = so3.cross(theta, omega)
-        theta_dot = omega + 0.5 * twist + so3.cross(theta, twist) / 12.0
+            x, y, z = _rotate(theta, point)
+            lever = (r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z)
+            torque = _plus(torque, 1.0, _cross(lever, push))
+        x, y, z = torque
+        torque_body = _rotate(  # R^T torque = exp(-theta^) R0^T torque
+            (-theta[0], -theta[1], -theta[2]),
+            (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z, r02 * x + r12 * y + r22 * z),
+        )
+        gyroscopic = _cross(omega, (inertia[0] * omega[0], inertia[1] * omega[1], inertia[2] * omega[2]))
+        omega_dot = tuple((torque_body[k] - gyroscopic[k]) / inertia[k] for k in range(3))
+        twist = _cross(theta, omega)
+        theta_dot = _plus(_plus(omega, 0.5, twist), 1.0 / 12.0, _cross(theta, twist))
         return theta_dot, omega_dot
 
-    p0, v0, w0 = state.p_com_world, state.v_com_world, state.omega_body
-    zero = np.zeros(3)
+    p0, v0, w0 = state.p_com_world, state.v_com_world, state.omega_body.tolist()
     h = 0.5 * dt
     # translation under a constant force is exact: p(t) = p0 + v0 t + a t^2 / 2
-    t1, a1 = derivative(p0, zero, w0)
-    t2, a2 = derivative(p0 + h * v0 + 0.5 * h * h * p_ddot, h * t1, w0 + h * a1)
-    t3, a3 = derivative(p0 + h * v0 + 0.5 * h * h * p_ddot, h * t2, w0 + h * a2)
-    t4, a4 = derivative(p0 + dt * v0 + 0.5 * dt * dt * p_ddot, dt * t3, w0 + dt * a3)
-    theta = dt / 6.0 * (t1 + 2.0 * t2 + 2.0 * t3 + t4)
-    omega = w0 + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-    return BodyState(p0 + dt * v0 + 0.5 * dt * dt * p_ddot, v0 + dt * p_ddot, r0 @ so3.exp(theta), omega)
+    p_half = (p0 + h * v0 + 0.5 * h * h * np.array(p_ddot)).tolist()
+    t1, a1 = derivative(p0.tolist(), (0.0, 0.0, 0.0), w0)
+    t2, a2 = derivative(p_half, _plus((0.0, 0.0, 0.0), h, t1), _plus(w0, h, a1))
+    t3, a3 = derivative(p_half, _plus((0.0, 0.0, 0.0), h, t2), _plus(w0, h, a2))
+    p_end = p0 + dt * v0 + 0.5 * dt * dt * np.array(p_ddot)
+    t4, a4 = derivative(p_end.tolist(), _plus((0.0, 0.0, 0.0), dt, t3), _plus(w0, dt, a3))
+    theta = [dt / 6.0 * (t1[k] + 2.0 * t2[k] + 2.0 * t3[k] + t4[k]) for k in range(3)]
+    omega = [w0[k] + dt / 6.0 * (a1[k] + 2.0 * a2[k] + 2.0 * a3[k] + a4[k]) for k in range(3)]
+    return BodyState(p_end, v0 + dt * np.array(p_ddot), r0 @ so3.exp(theta), np.array(omega))
