@@ -239,7 +239,7 @@ def leg_torques(
         # rows: R^T u, p_d,B = R^T (p_d - p_com), R^T (v_d - v_com), a_d,B = R^T a_d
         world = (forces_world, swing_feet_world - p_com_world, velocities - v_body_world, accelerations)
         body = np.concatenate(world) @ rotation
-        v_des = body[8:12] + body[4:8] @ so3.hat(omega_body.tolist())  # less omega x p_d,B
+        v_des = body[8:12] + body[4:8] @ so3.hat(omega_body)  # less omega x p_d,B
     rows, v_rows = body.tolist(), v_des.tolist()
     gravity = (-GRAVITY_MPS2 * rotation[2]).tolist()  # R^T (0, 0, -g)
     angles, rates, in_stance = q.tolist(), dq.tolist(), stance.tolist()

@@ -130,28 +130,34 @@ class VelocityRampReference:
         )
         return velocity, yaw_rate
 
-    def _straight(self, tau: float) -> tuple[float, float, float, float, float, float]:
-        """(x, y, v_x, v_y in {S}, v_x, v_y in the heading frame) ``tau`` seconds after now, without
-        turning: in closed form, on floats.
+    def _straight(self, taus) -> list[tuple[float, float, float, float, float, float]]:
+        """(x, y, v_x, v_y in {S}, v_x, v_y in the heading frame) at each time in ``taus`` [s] after
+        now, without turning: in closed form, on floats.
 
         The heading-frame velocity moves along the gap to the command at the ramp's acceleration a
         until it is reached (after T = |gap| / a), so with c = min(tau, T) the velocity is
         v0 + a c e and the distance travelled v0 tau + a c (tau - c / 2) e (e = gap / |gap|).
         """
         vx0, vy0 = self._v_heading.tolist()
+        x0, y0 = self._xy.tolist()
         gx, gy = self.command.vx - vx0, self.command.vy - vy0
         gap = math.hypot(gx, gy)
         ex, ey = (gx / gap, gy / gap) if gap > 0.0 else (0.0, 0.0)
-        c = min(tau, gap / self._accel)
-        gained, travelled = self._accel * c, self._accel * c * (tau - 0.5 * c)
-        vx, vy = vx0 + ex * gained, vy0 + ey * gained
-        dx, dy = vx0 * tau + ex * travelled, vy0 * tau + ey * travelled
+        reach_s = gap / self._accel
         cos_yaw, sin_yaw = math.cos(self._yaw), math.sin(self._yaw)
-        x, y = self._xy.tolist()
-        return (
-            x + cos_yaw * dx - sin_yaw * dy, y + sin_yaw * dx + cos_yaw * dy,
-            cos_yaw * vx - sin_yaw * vy, sin_yaw * vx + cos_yaw * vy, vx, vy,
-        )  # fmt: skip
+        rows = []
+        for tau in taus:
+            c = min(tau, reach_s)
+            gained, travelled = self._accel * c, self._accel * c * (tau - 0.5 * c)
+            vx, vy = vx0 + ex * gained, vy0 + ey * gained
+            dx, dy = vx0 * tau + ex * travelled, vy0 * tau + ey * travelled
+            rows.append(
+                (
+                    x0 + cos_yaw * dx - sin_yaw * dy, y0 + sin_yaw * dx + cos_yaw * dy,
+                    cos_yaw * vx - sin_yaw * vy, sin_yaw * vx + cos_yaw * vy, vx, vy,
+                )
+            )  # fmt: skip
+        return rows
 
     def _turning(self) -> bool:
         """Whether the yaw rate is, or is going to be, non-zero."""
@@ -162,7 +168,7 @@ class VelocityRampReference:
         [0, duration]: exact without turning (:meth:`_straight`), else the trapezoidal rule on a
         <= 1 ms grid."""
         if not self._turning():
-            rows = np.array([self._straight(duration * k / intervals) for k in range(intervals + 1)])
+            rows = np.array(self._straight([duration * k / intervals for k in range(intervals + 1)]))
             yaw = np.full(intervals + 1, self._yaw)
             return rows[:, 0:2], yaw, rows[:, 2:4], np.zeros(intervals + 1), rows[:, 4:6]
         per_interval = max(1, int(np.ceil(duration / (intervals * _SUBSTEP_S) - 1e-9)))
@@ -188,7 +194,7 @@ class VelocityRampReference:
         if duration <= 0.0:
             return
         if not self._turning():
-            x, y, _, _, vx, vy = self._straight(duration)
+            ((x, y, _, _, vx, vy),) = self._straight((duration,))
             self._xy, self._v_heading, self._t = np.array([x, y]), np.array([vx, vy]), float(t_s)
             return
         xy, yaw, _, yaw_rate, v_heading = self._integrate(duration, 1)

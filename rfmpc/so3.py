@@ -32,7 +32,7 @@ N_HAT_PINV = 0.5 * N_HAT.T
 
 def hat(v: np.ndarray) -> np.ndarray:
     """(3,) vector -> (3, 3) skew-symmetric matrix with hat(v) @ w = v x w."""
-    x, y, z = v
+    x, y, z = v.tolist() if isinstance(v, np.ndarray) else v  # floats: numpy scalars are slow here
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
@@ -43,7 +43,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if a.ndim == 1 and b.ndim == 1:
         return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
     if a.ndim == 1 and b.ndim == 2:  # one vector times many: the rows b_i hat(a)^T
-        return b @ hat(a.tolist()).T
+        return b @ hat(a).T
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]

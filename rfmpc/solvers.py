@@ -184,6 +184,10 @@ class QpsolversSolver:
         return SolverOutput(np.asarray(x, dtype=float), QPStatus.SOLVED, -1, time.perf_counter() - start)
 
 
+_MAX_CACHED_CONSTRAINTS = 64
+"""Bound of :class:`QuadprogSolver`'s constraint cache (a gait's builder has a handful of patterns)."""
+
+
 class QuadprogSolver:
     """The Goldfarb-Idnani dual active-set method of ``quadprog``, called directly: exact, bit-reproducible.
 
@@ -200,14 +204,32 @@ class QuadprogSolver:
 
     name = "quadprog"
 
+    def __init__(self) -> None:
+        self._constraints: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _constraint_matrix(self, qp: CondensedQP, has_upper: np.ndarray, has_lower: np.ndarray) -> np.ndarray:
+        """quadprog's C = -G^T for G = [C_upper; -C_lower]: kept per constraint matrix (the builder
+        reuses one per contact pattern, so the same object comes back tick after tick; it is held
+        here, so its identity stays valid) and finite-bound pattern."""
+        key = (id(qp.C), has_upper.tobytes(), has_lower.tobytes())
+        cached = self._constraints.get(key)
+        if cached is None or cached[0] is not qp.C:
+            if len(self._constraints) >= _MAX_CACHED_CONSTRAINTS:  # QPs not from one builder
+                self._constraints.clear()
+            cached = (qp.C, -np.vstack([qp.C[has_upper], -qp.C[has_lower]]).T)
+            self._constraints[key] = cached
+        return cached[1]
+
     def solve(self, qp: CondensedQP) -> SolverOutput:
         """Solve ``qp``; inconsistent constraints give :attr:`QPStatus.INFEASIBLE`, never an exception."""
         start = time.perf_counter()
         if qp.H.shape[0] == 0:
             return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
-        inequalities, upper_bounds = _one_sided(qp)
+        has_upper, has_lower = qp.u < INFINITE_BOUND, qp.l > -INFINITE_BOUND
+        constraints = self._constraint_matrix(qp, has_upper, has_lower)
+        bounds = np.concatenate([-qp.u[has_upper], qp.l[has_lower]])
         try:  # quadprog: min 1/2 x^T G x - a^T x  s.t.  C^T x >= b
-            x, _, _, iterations, _, _ = quadprog.solve_qp(qp.H, -qp.g, -inequalities.T, -upper_bounds, 0)
+            x, _, _, iterations, _, _ = quadprog.solve_qp(qp.H, -qp.g, constraints, bounds, 0)
         except ValueError as error:
             status = QPStatus.INFEASIBLE if "inconsistent" in str(error) else QPStatus.FAILED
             return SolverOutput(None, status, -1, time.perf_counter() - start)

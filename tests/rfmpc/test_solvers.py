@@ -70,3 +70,14 @@ def test_make_solver_knows_quadprog_and_rejects_options():
     assert isinstance(make_solver("quadprog"), QuadprogSolver)
     with pytest.raises(ConfigError, match="no options"):
         make_solver("quadprog", eps_abs=1e-6)
+
+
+def test_one_quadprog_solver_keeps_problems_with_different_constraints_apart(trot_qps):
+    """Its cache of constraint matrices follows the matrix given, not just the problem size."""
+    shared = QuadprogSolver()
+    for qp in trot_qps[:10]:
+        tighter = qp.C.copy()
+        tighter[tighter < -0.1] *= 0.05  # friction pyramid rows: -mu -> -mu / 20
+        for problem in (qp, replace(qp, C=tighter), qp):
+            assert np.array_equal(shared.solve(problem).x, QuadprogSolver().solve(problem).x)
+        assert not np.array_equal(shared.solve(replace(qp, C=tighter)).x, shared.solve(qp).x)
