@@ -37,7 +37,6 @@ from functools import cached_property
 
 import numpy as np
 
-from rfmpc import so3
 from rfmpc.errors import ConfigError
 from rfmpc.leg import SIDE, foot_kinematics, leg_geometry
 from rfmpc.leg_dynamics import LegInertia, rnea
@@ -229,41 +228,55 @@ def leg_torques(
             [m/s] and acceleration [m/s^2] in {S}; None for zero (a foot held still in the world).
         leg_inertia: the four legs' links for the eq. 47 feed-forward; None for feedback only.
 
-    The per-leg work runs on Python floats (:func:`swing_leg_torques` and -J^T R^T u), with the
-    frame changes of all four legs done at once in numpy.
+    It runs on Python floats (on 3-vectors numpy's per-call overhead costs more than the arithmetic).
     """
-    rotation = R_world_from_body
-    velocities = np.zeros((4, 3)) if swing_velocities_world is None else swing_velocities_world
-    accelerations = np.zeros((4, 3)) if swing_accelerations_world is None else swing_accelerations_world
-    with np.errstate(invalid="ignore", over="ignore"):  # non-finite in: zero torques below
-        # rows: R^T u, p_d,B = R^T (p_d - p_com), R^T (v_d - v_com), a_d,B = R^T a_d
-        world = (forces_world, swing_feet_world - p_com_world, velocities - v_body_world, accelerations)
-        body = np.concatenate(world) @ rotation
-        v_des = body[8:12] + body[4:8] @ so3.hat(omega_body)  # less omega x p_d,B
-    rows, v_rows = body.tolist(), v_des.tolist()
-    gravity = (-GRAVITY_MPS2 * rotation[2]).tolist()  # R^T (0, 0, -g)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_world_from_body.tolist()
+
+    def to_body(v) -> tuple[float, float, float]:  # R^T v
+        return (
+            r00 * v[0] + r10 * v[1] + r20 * v[2],
+            r01 * v[0] + r11 * v[1] + r21 * v[2],
+            r02 * v[0] + r12 * v[1] + r22 * v[2],
+        )
+
+    zeros = [(0.0, 0.0, 0.0)] * 4
+    forces, targets = forces_world.tolist(), swing_feet_world.tolist()
+    velocities = zeros if swing_velocities_world is None else swing_velocities_world.tolist()
+    accelerations = zeros if swing_accelerations_world is None else swing_accelerations_world.tolist()
+    px, py, pz = p_com_world.tolist()
+    vx, vy, vz = v_body_world.tolist()
+    wx, wy, wz = omega_body.tolist()
+    gravity = (-GRAVITY_MPS2 * r20, -GRAVITY_MPS2 * r21, -GRAVITY_MPS2 * r22)  # R^T (0, 0, -g)
     angles, rates, in_stance = q.tolist(), dq.tolist(), stance.tolist()
     l1, l2, limit = robot.thigh_length_m, robot.shank_length_m, actuators.max_torque_Nm
     torques = []
     for leg, (y0, hip) in enumerate(leg_geometry(robot)):
         joints = slice(3 * leg, 3 * leg + 3)
-        force, p_leg, v_leg, a_leg = rows[leg], rows[4 + leg], v_rows[leg], rows[12 + leg]
         try:
             if in_stance[leg]:
                 j00, j01, j02, j10, j11, j12, j20, j21, j22 = foot_kinematics(y0, l1, l2, *angles[joints])[2]
-                ux, uy, uz = force
+                ux, uy, uz = to_body(forces[leg])
                 tau = (
                     -(j00 * ux + j10 * uy + j20 * uz),
                     -(j01 * ux + j11 * uy + j21 * uz),
                     -(j02 * ux + j12 * uy + j22 * uz),
                 )
             else:
+                target, velocity = targets[leg], velocities[leg]
+                p_leg = to_body((target[0] - px, target[1] - py, target[2] - pz))  # p_d,B
+                ux, uy, uz = to_body((velocity[0] - vx, velocity[1] - vy, velocity[2] - vz))
+                v_leg = (  # v_d,B = R^T (v_d - v_com) - omega x p_d,B
+                    ux - (wy * p_leg[2] - wz * p_leg[1]),
+                    uy - (wz * p_leg[0] - wx * p_leg[2]),
+                    uz - (wx * p_leg[1] - wy * p_leg[0]),
+                )
+                a_leg = to_body(accelerations[leg])
                 inertia = None if leg_inertia is None else leg_inertia[leg]
                 tau = _swing_torques(
                     y0, hip, l1, l2, angles[joints], rates[joints], p_leg, v_leg, a_leg, gains, inertia,
                     gravity,
                 )  # fmt: skip
-        except (ValueError, OverflowError):  # math.cos(inf) and the like
+        except (ValueError, OverflowError):  # non-finite input: math.cos(inf) and the like
             tau = (0.0, 0.0, 0.0)
         t0, t1, t2 = tau
         if math.isfinite(t0) and math.isfinite(t1) and math.isfinite(t2):
