@@ -7,11 +7,39 @@ uses k = 0.8 and a 0.15 m clip (notes section 0, item 10).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from rfmpc import so3
 from rfmpc.robot import GRAVITY_MPS2, RobotParams
 from rfmpc.srb import BodyState
+
+
+def shoulder_motion(
+    R_world_from_body: np.ndarray, v_com_world: np.ndarray, omega_body: np.ndarray, robot: RobotParams
+) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+    """Per leg (FL, FR, HL, HR): the shoulder relative to the CoM in {S} [m] and its velocity
+    v + (R omega) x r in {S} [m/s], three floats each, for a body with that rotation, CoM
+    velocity (3,) in {S} and angular velocity (3,) in {B}. On floats: it runs every MPC tick."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_world_from_body.tolist()
+    vx, vy, vz = v_com_world.tolist()
+    ox, oy, oz = omega_body.tolist()
+    wx, wy, wz = (  # omega in {S}
+        r00 * ox + r01 * oy + r02 * oz,
+        r10 * ox + r11 * oy + r12 * oz,
+        r20 * ox + r21 * oy + r22 * oz,
+    )
+    motion = []
+    for sx, sy, sz in robot.shoulder_positions_body.tolist():
+        rx, ry, rz = (
+            r00 * sx + r01 * sy + r02 * sz,
+            r10 * sx + r11 * sy + r12 * sz,
+            r20 * sx + r21 * sy + r22 * sz,
+        )
+        motion.append(
+            ((rx, ry, rz), (vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, vz + wx * ry - wy * rx))
+        )
+    return motion
 
 
 def capture_point_footholds(
@@ -32,15 +60,15 @@ def capture_point_footholds(
         feedforward_gain: k of eq. 50 (paper 0.5, code 0.8).
         max_step_m: clip of the horizontal offset from the shoulder, per axis [m].
     """
-    rotation = state.R_world_from_body
-    shoulders_world = state.p_com_world + robot.shoulder_positions_body @ rotation.T
-    omega_world = rotation @ state.omega_body
-    v_shoulders = state.v_com_world + so3.cross(omega_world, shoulders_world - state.p_com_world)
-    v_des = np.asarray(v_des_world, dtype=float)
-    step = feedforward_gain * stance_s * v_des + np.sqrt(robot.nominal_height_m / GRAVITY_MPS2) * (
-        v_shoulders - v_des
-    )
-    footholds = shoulders_world.copy()
-    footholds[:, :2] += np.minimum(np.maximum(step[:, :2], -max_step_m), max_step_m)  # (np.clip is slower)
-    footholds[:, 2] = 0.0
-    return footholds
+    px, py, _ = state.p_com_world.tolist()
+    vdx, vdy = float(v_des_world[0]), float(v_des_world[1])
+    feedforward, capture = feedforward_gain * stance_s, math.sqrt(robot.nominal_height_m / GRAVITY_MPS2)
+    footholds = []
+    for (rx, ry, _), (vx, vy, _) in shoulder_motion(
+        state.R_world_from_body, state.v_com_world, state.omega_body, robot
+    ):
+        step_x = feedforward * vdx + capture * (vx - vdx)
+        step_y = feedforward * vdy + capture * (vy - vdy)
+        step_x, step_y = min(max(step_x, -max_step_m), max_step_m), min(max(step_y, -max_step_m), max_step_m)
+        footholds.append((px + rx + step_x, py + ry + step_y, 0.0))
+    return np.array(footholds)

@@ -18,11 +18,10 @@ from typing import Protocol
 
 import numpy as np
 
-from rfmpc import so3
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.contact import KNEE_JOINTS
 from rfmpc.errors import ConfigError
-from rfmpc.foothold import capture_point_footholds
+from rfmpc.foothold import capture_point_footholds, shoulder_motion
 from rfmpc.leg import feet_world
 from rfmpc.leg_control import SwingGains, leg_torques
 from rfmpc.leg_dynamics import LegInertia
@@ -348,11 +347,15 @@ class LocomotionController:
         footholds = capture_point_footholds(
             state, reference.v_com_world[0], self.gait.stance_duration_s, self.robot, self.foothold_gain
         )
-        to_touchdown = np.divide(1.0 - progress, rate, out=np.zeros(4), where=rate > 0.0)
-        rotation = state.R_world_from_body
-        shoulders = self.robot.shoulder_positions_body @ rotation.T
-        v_shoulders = reference.v_com_world[0] + so3.cross(rotation @ reference.omega_body[0], shoulders)
-        footholds[:, :2] += to_touchdown[:, None] * v_shoulders[:, :2]
+        # each shoulder moved ahead by the reference motion until its leg's touchdown
+        motion = shoulder_motion(
+            state.R_world_from_body, reference.v_com_world[0], reference.omega_body[0], self.robot
+        )
+        shift = []
+        for (_, (vx, vy, _)), s, s_rate in zip(motion, progress.tolist(), rate.tolist()):
+            to_touchdown = (1.0 - s) / s_rate if s_rate > 0.0 else 0.0
+            shift.append((to_touchdown * vx, to_touchdown * vy, 0.0))
+        footholds += shift
         self._footholds = footholds + self.foothold_offsets_world
 
     def update(self, t_s: float, state: BodyState, p_feet_world: np.ndarray) -> LocomotionCommand:
