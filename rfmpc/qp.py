@@ -69,7 +69,7 @@ class _Pattern:
     """Index data that depend only on which leg-steps carry force variables."""
 
     force_index: np.ndarray  # (n,) positions in the (N*12,) flattened force plan
-    gather: tuple[np.ndarray, np.ndarray, np.ndarray]  # fancy index of the prediction matrix
+    gather: np.ndarray  # (12N, n) flat indices into the A^m B powers: the prediction matrix
     r_diag: np.ndarray  # (n,) force weights
     n_stance: int
     fz_rows: np.ndarray  # (n_stance,) flat positions of the u_z rows in l and u
@@ -128,7 +128,10 @@ class CondensedQPBuilder:
             step_of_column = force_index // NU
             lag = np.arange(n)[:, None] - step_of_column[None, :]
             lag[lag < 0] = n
-            gather = (lag[:, None, :], np.arange(NX)[None, :, None], (force_index % NU)[None, None, :])
+            rows, columns = np.arange(NX)[None, :, None], (force_index % NU)[None, None, :]
+            gather = np.ravel_multi_index((lag[:, None, :], rows, columns), self._powers.shape).reshape(
+                NX * n, -1
+            )
             rows_per_leg = self._leg_rows.shape[0]
             fz_rows = rows_per_leg * np.arange(legs.size) + rows_per_leg - 1
             pattern = _Pattern(force_index, gather, self._r_diag[force_index], legs.size, fz_rows)
@@ -202,7 +205,7 @@ class CondensedQPBuilder:
                 np.matmul(A, powers[m - 1], out=powers[m])
                 x = A @ x + c
                 free[m] = x
-            s = powers[pattern.gather].reshape(NX * n, -1)
+            s = powers.reshape(-1)[pattern.gather]
         free_flat = self._free.reshape(-1)
         weighted = s * self._q_diag[:, None]
         hessian = s.T @ weighted
