@@ -113,6 +113,11 @@ def _plus(x, k: float, y) -> tuple[float, float, float]:
     return x[0] + k * y[0], x[1] + k * y[1], x[2] + k * y[2]
 
 
+def _scaled(k: float, y) -> tuple[float, float, float]:
+    """k y for a 3-vector of floats."""
+    return k * y[0], k * y[1], k * y[2]
+
+
 def rk4_step(
     state: BodyState,
     forces_world: np.ndarray,
@@ -162,10 +167,10 @@ def rk4_step(
     # translation under a constant force is exact: p(t) = p0 + v0 t + a t^2 / 2
     p_half = (p0 + h * v0 + 0.5 * h * h * np.array(p_ddot)).tolist()
     t1, a1 = derivative(p0.tolist(), (0.0, 0.0, 0.0), w0)
-    t2, a2 = derivative(p_half, _plus((0.0, 0.0, 0.0), h, t1), _plus(w0, h, a1))
-    t3, a3 = derivative(p_half, _plus((0.0, 0.0, 0.0), h, t2), _plus(w0, h, a2))
+    t2, a2 = derivative(p_half, _scaled(h, t1), _plus(w0, h, a1))
+    t3, a3 = derivative(p_half, _scaled(h, t2), _plus(w0, h, a2))
     p_end = p0 + dt * v0 + 0.5 * dt * dt * np.array(p_ddot)
-    t4, a4 = derivative(p_end.tolist(), _plus((0.0, 0.0, 0.0), dt, t3), _plus(w0, dt, a3))
+    t4, a4 = derivative(p_end.tolist(), _scaled(dt, t3), _plus(w0, dt, a3))
     theta = [dt / 6.0 * (t1[k] + 2.0 * t2[k] + 2.0 * t3[k] + t4[k]) for k in range(3)]
     omega = [w0[k] + dt / 6.0 * (a1[k] + 2.0 * a2[k] + 2.0 * a3[k] + a4[k]) for k in range(3)]
     return BodyState(p_end, v0 + dt * np.array(p_ddot), r0 @ so3.exp(theta), np.array(omega))
