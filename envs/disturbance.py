@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from rfmpc.errors import ConfigError
+from rfmpc.srb import ExternalWrench
 
 
 @dataclass(frozen=True)
@@ -22,6 +23,7 @@ class Push:
     force_world: tuple[float, float, float]
     start_s: float
     duration_s: float
+    _wrench: ExternalWrench = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         force = np.asarray(self.force_world, dtype=float)
@@ -31,12 +33,10 @@ class Push:
             raise ConfigError(
                 f"Push needs start_s >= 0 and duration_s > 0, got {self.start_s}, {self.duration_s}"
             )
+        object.__setattr__(self, "_wrench", ExternalWrench(force, np.zeros(3)))
 
-    def active(self, t_s):
-        """Whether the push acts at ``t_s`` (a float, or an array of times: a bool array)."""
-        t = np.asarray(t_s, dtype=float)
-        return (self.start_s - 1e-9 <= t) & (t < self.start_s + self.duration_s - 1e-9)
-
-    def force_at(self, t_s: float) -> np.ndarray | None:
-        """(3,) force [N] acting at ``t_s``, or None outside the push."""
-        return np.asarray(self.force_world, dtype=float) if self.active(t_s) else None
+    def wrench_at(self, t_s: float) -> ExternalWrench | None:
+        """The push as a wrench at the CoM at ``t_s`` [s] (one object for the whole push), or None
+        outside it: a :data:`envs.loops.Disturbance`."""
+        start = self.start_s - 1e-9
+        return self._wrench if start <= t_s < start + self.duration_s else None

@@ -11,8 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfmpc import so3
-from rfmpc.estimation import ImuReading
+from rfmpc.so3 import quaternion_from_rotation_vector, quaternion_multiply
 from rfmpc.srb import GRAVITY_WORLD, BodyState
 
 NOISE_BLOCK = 250
@@ -55,11 +54,17 @@ class SimulatedImu:
         self._next += 1
         return self._block[self._next - 1]
 
-    def read(self, body: BodyState, acceleration_world: np.ndarray) -> ImuReading:
-        """A reading for the true state and the true CoM acceleration (3,) in {S}."""
+    def read(
+        self, body: BodyState, quaternion_wxyz, acceleration_world: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A reading for the true state, its orientation quaternion (w, x, y, z) and the true CoM
+        acceleration (3,) in {S} [m/s^2]: (quaternion (4,) with the attitude error applied in {B},
+        gyro (3,) in {B} [rad/s], specific force (3,) in {B} [m/s^2])."""
         white = self._white_noise()
-        rotation = body.R_world_from_body @ so3.exp(white[0:3])
+        quaternion = np.array(
+            quaternion_multiply(quaternion_wxyz, quaternion_from_rotation_vector(white[0:3]))
+        )
         gyro = body.omega_body + self.gyro_bias + white[3:6]
         specific_force = body.R_world_from_body.T @ (acceleration_world - GRAVITY_WORLD)
         accel = specific_force + self.accel_bias + white[6:9]
-        return ImuReading(rotation, gyro, accel)
+        return quaternion, gyro, accel

@@ -8,63 +8,23 @@ and joint order matching :data:`rfmpc.robot.PANTHER`. Leg link masses and inerti
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from rfmpc.leg_dynamics import LegInertia
-from rfmpc.robot import LEG_NAMES, PANTHER, ActuatorParams, RobotParams
+from rfmpc.robot import (
+    ABAD_LINK_INERTIA_KGM2,
+    FOOT_LINK_INERTIA_KGM2,
+    JOINT_LIMITS_RAD,
+    LEG_NAMES,
+    PANTHER,
+    ActuatorParams,
+    LegMassModel,
+    RobotParams,
+    rod_inertia,
+)
 
 URDF_PATH = Path(__file__).with_name("assets") / "panther.urdf"
 JOINT_NAMES = tuple(f"{leg}_{joint}" for leg in LEG_NAMES for joint in ("abad", "hip", "knee"))
 """Actuated joints in the order of every (12,) joint vector: legs FL, FR, HL, HR; ABAD, HIP, KNEE."""
-
-
-@dataclass(frozen=True)
-class LegMassModel:
-    """Masses [kg] of one leg's links (assumptions; 4 legs x 0.126 kg = 9.2 % of 5.5 kg)."""
-
-    abad_kg: float = 0.04
-    thigh_kg: float = 0.05
-    shank_kg: float = 0.035
-    foot_kg: float = 0.001
-
-    @property
-    def leg_kg(self) -> float:
-        """Mass of one whole leg [kg]."""
-        return self.abad_kg + self.thigh_kg + self.shank_kg + self.foot_kg
-
-    def knee_inertia(self, robot: RobotParams = PANTHER) -> float:
-        """Inertia about the knee axis of what the knee moves, shank rod plus foot [kg m^2]."""
-        length = robot.shank_length_m
-        return self.shank_kg * length**2 / 3.0 + self.foot_kg * length**2
-
-
-JOINT_LIMITS_RAD = {"abad": (-0.7, 0.7), "hip": (-2.2, 2.2), "knee": (-2.7, -0.2)}
-"""Joint ranges [rad] (assumptions: knees bend backward only)."""
-
-
-def leg_inertia(leg: int, robot: RobotParams = PANTHER, legs: LegMassModel | None = None) -> LegInertia:
-    """The URDF's links of leg ``leg`` (0..3) as :class:`rfmpc.leg_dynamics.LegInertia`."""
-    legs = LegMassModel() if legs is None else legs
-    side = 1.0 if LEG_NAMES[leg].endswith("L") else -1.0
-    l1, l2 = robot.thigh_length_m, robot.shank_length_m
-    shank_mass = legs.shank_kg + legs.foot_kg
-    shank_com = (legs.shank_kg * (-l2 / 2) + legs.foot_kg * (-l2)) / shank_mass
-    # rod about its own centre, moved to the lumped centre of mass (parallel axis), plus the foot
-    rod = np.array(_rod(legs.shank_kg, l2))
-    foot_own = 1e-8  # the foot link's own (tiny) inertia in the URDF
-    shank_transverse = (
-        rod[0] + legs.shank_kg * (-l2 / 2 - shank_com) ** 2 + legs.foot_kg * (-l2 - shank_com) ** 2 + foot_own
-    )
-    return LegInertia(
-        masses=(legs.abad_kg, legs.thigh_kg, shank_mass),
-        coms=(np.array([0.0, side * robot.abad_offset_m / 2, 0.0]), np.array([0.0, 0.0, -l1 / 2]),
-              np.array([0.0, 0.0, shank_com])),
-        inertias=(np.diag([1e-5, 1e-5, 1e-5]), np.diag(_rod(legs.thigh_kg, l1)),
-                  np.diag([shank_transverse, shank_transverse, rod[2] + foot_own])),
-    )  # fmt: skip
 
 
 def realizable_inertia(
@@ -94,12 +54,6 @@ def _inertial(mass: float, ixx: float, iyy: float, izz: float, xyz: str = "0 0 0
         f'      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/>\n'
         "    </inertial>\n"
     )
-
-
-def _rod(mass: float, length: float) -> tuple[float, float, float]:
-    """Inertia of a thin rod along z about its centre (plus a small radial term)."""
-    transverse = mass * length**2 / 12.0
-    return transverse, transverse, 1e-7
 
 
 def panther_urdf(
@@ -147,13 +101,13 @@ def panther_urdf(
             )
         parts.append(
             f'  <link name="{leg}_abad_link">\n'
-            + _inertial(legs.abad_kg, 1e-5, 1e-5, 1e-5, f"0 {offset / 2:.6g} 0")
+            + _inertial(legs.abad_kg, *[ABAD_LINK_INERTIA_KGM2] * 3, f"0 {offset / 2:.6g} 0")
             + "  </link>\n"
         )
         for link, mass, length in ((f"{leg}_thigh", legs.thigh_kg, l1), (f"{leg}_shank", legs.shank_kg, l2)):
             parts.append(
                 f'  <link name="{link}">\n'
-                + _inertial(mass, *_rod(mass, length), f"0 0 {-length / 2:.6g}")
+                + _inertial(mass, *rod_inertia(mass, length), f"0 0 {-length / 2:.6g}")
                 + f'    <visual>\n      <origin xyz="0 0 {-length / 2:.6g}"/>\n'
                 f'      <geometry><cylinder radius="0.01" length="{length:.6g}"/></geometry>\n    </visual>\n'
                 "  </link>\n"
@@ -162,7 +116,7 @@ def panther_urdf(
             f'  <joint name="{leg}_foot_fixed" type="fixed">\n    <parent link="{leg}_shank"/>\n'
             f'    <child link="{leg}_foot"/>\n    <origin xyz="0 0 {-l2:.6g}" rpy="0 0 0"/>\n  </joint>\n'
             f'  <link name="{leg}_foot">\n'
-            + _inertial(legs.foot_kg, 1e-8, 1e-8, 1e-8)
+            + _inertial(legs.foot_kg, *[FOOT_LINK_INERTIA_KGM2] * 3)
             + "    <collision>\n"
             + f'      <geometry><sphere radius="{robot.foot_radius_m:.6g}"/></geometry>\n    </collision>\n'
             f'    <contact>\n      <lateral_friction value="{robot.friction_coefficient:.6g}"/>\n'

@@ -1,7 +1,7 @@
 """Panther in PyBullet: one physics client per instance, torque-controlled joints at 1 kHz or finer.
 
-The backend behind the robot interface of the locomotion stack: it reports what a robot measures
-(base pose and twist as ground truth, joint angles and rates) and takes joint torques. Quaternions
+The physics under :class:`envs.pybullet_backend.PyBulletBackend`: it reports the simulator's state
+(base pose and twist, joint angles and rates) and takes joint torques. Quaternions
 exist only here, in :func:`rotation_from_quaternion` (PyBullet's x, y, z, w order).
 """
 
@@ -20,7 +20,7 @@ from pybullet_utils import bullet_client
 from envs.panther_urdf import JOINT_NAMES, URDF_PATH
 from rfmpc.errors import ConfigError
 from rfmpc.leg import SIDE, inverse_kinematics
-from rfmpc.robot import LEG_NAMES, PANTHER, RobotParams
+from rfmpc.robot import GRAVITY_MPS2, LEG_NAMES, PANTHER, RobotParams
 from rfmpc.srb import BodyState
 
 
@@ -52,11 +52,13 @@ def quaternion_from_rotation(rotation: np.ndarray) -> tuple[float, float, float,
 
 
 @dataclass(frozen=True)
-class Measurement:
-    """What the robot reports each physics step.
+class SimulatedState:
+    """The simulator's state after a physics step (ground truth, not what the robot's sensors give:
+    :class:`envs.pybullet_backend.PyBulletBackend` turns it into a :class:`rfmpc.stack.Measurement`).
 
     Attributes:
-        body: base state in {S} (ground truth in simulation).
+        body: base state in {S}.
+        quaternion_wxyz: (4,) base orientation, body to world (w, x, y, z).
         q: (12,) joint angles [rad], legs FL, FR, HL, HR x (ABAD, HIP, KNEE).
         dq: (12,) joint rates [rad/s].
         foot_contact: (4,) bool, a foot touches the ground (simulation only; the controller does
@@ -65,6 +67,7 @@ class Measurement:
     """
 
     body: BodyState
+    quaternion_wxyz: tuple[float, float, float, float]
     q: np.ndarray
     dq: np.ndarray
     foot_contact: np.ndarray | None
@@ -128,7 +131,7 @@ class PyBulletPanther:
         """Gravity, time step, ground and robot in an empty world."""
         client = self.client
         client.resetSimulation()
-        client.setGravity(0.0, 0.0, -9.81)
+        client.setGravity(0.0, 0.0, -GRAVITY_MPS2)
         client.setTimeStep(self.physics_dt_s)
         # Same inputs, same trajectory: without this the contact pairs' order (and the last bits of
         # the result) depend on memory layout, and two same-seed rollouts drift apart at 1e-9.
@@ -176,7 +179,7 @@ class PyBulletPanther:
 
     def reset(
         self, height_m: float | None = None, p_xy: tuple[float, float] = (0.0, 0.0), ground_z_m: float = 0.0
-    ) -> Measurement:
+    ) -> SimulatedState:
         """Stand at rest, base ``height_m`` above the foot contact points, feet at ``ground_z_m``."""
         height = self.robot.nominal_height_m if height_m is None else height_m
         client = self.client
@@ -196,7 +199,7 @@ class PyBulletPanther:
         self.t = 0.0
         return self.measure()
 
-    def measure(self, contacts: bool = True) -> Measurement:
+    def measure(self, contacts: bool = True) -> SimulatedState:
         """The current measurement; ``contacts=False`` leaves ``foot_contact`` None (a query the
         controller never needs, skipped in the env's 1 kHz loop)."""
         position, orientation = self._base_pose(self.body_id)
@@ -208,7 +211,8 @@ class PyBulletPanther:
             feet = {c[3] for c in self.client.getContactPoints(self.body_id, self.ground)}
             touching = np.array([foot in feet for foot in self.foot_ids])
         body = BodyState(np.array(position), np.array(velocity), rotation, rotation.T @ np.array(omega_world))
-        return Measurement(body, q, dq, touching)
+        x, y, z, w = orientation
+        return SimulatedState(body, (w, x, y, z), q, dq, touching)
 
     def show(self, body: BodyState, q: np.ndarray) -> None:
         """Pose the robot (base state and (12,) joint angles) without simulating, for rendering."""

@@ -17,15 +17,17 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from envs.loops import Disturbance
 from envs.srb_sim import SRBSimulator
 from experiments import report
-from experiments.closed_loop import Disturbance, Rollout, run
+from experiments.closed_loop import Rollout, run
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.config import CODE_BOUND, SIM_BOUND, Linearization, MPCConfig
 from rfmpc.gait import GaitParams, GaitSchedule
-from rfmpc.locomotion import BoundingReference, LocomotionController
+from rfmpc.locomotion import LocomotionController
 from rfmpc.mpc import RFMPC
 from rfmpc.reference import PlanarCommand
+from rfmpc.reference_sources import BoundingReference
 from rfmpc.robot import PANTHER
 from rfmpc.so3 import rot_y
 from rfmpc.srb import BodyState

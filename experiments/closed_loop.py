@@ -1,4 +1,5 @@
-"""The closed loop of every study: a controller at its MPC rate, the SRB plant at 1 kHz, and a log."""
+"""The closed loop of every study: a controller at its MPC rate over the SRB plant at 1 kHz (the
+environments' loop, :class:`envs.loops.HeldForceLoop`), and a per-tick log."""
 
 from __future__ import annotations
 
@@ -7,12 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.loops import Disturbance, HeldForceLoop
 from envs.srb_sim import SRBSimulator
 from rfmpc import so3
+from rfmpc.fall import STUDY_FALL, has_fallen
 from rfmpc.locomotion import LocomotionController
-from rfmpc.srb import ExternalWrench
-
-Disturbance = Callable[[float], ExternalWrench | None]
 
 
 @dataclass(frozen=True)
@@ -50,13 +50,8 @@ class Rollout:
 
 
 def fallen(sim: SRBSimulator) -> bool:
-    """The body is down or gone: non-finite state, CoM below 5 cm above the ground, or upside down."""
-    state = sim.state
-    if not state.is_finite():
-        return True
-    height = float(sim.ground.height(state.p_com_world[None])[0])
-    up = state.R_world_from_body[:, 2] @ sim.ground.normal_world
-    return height < 0.05 or up < 0.0
+    """The body is down against the plant's ground (:data:`rfmpc.fall.STUDY_FALL`)."""
+    return has_fallen(sim.state, STUDY_FALL, sim.ground.point_world, sim.ground.normal_world)
 
 
 def run(
@@ -67,17 +62,19 @@ def run(
     disturbance: Disturbance | None = None,
     fall_check: Callable[[SRBSimulator], bool] = fallen,
 ) -> Rollout:
-    """Run the loop for ``duration_s``, stopping early (not surviving) if ``fall_check`` fires."""
+    """Run the loop (:class:`envs.loops.HeldForceLoop`) for ``duration_s``, stopping early (not
+    surviving) if ``fall_check`` fires after a control period."""
     substeps = max(1, round(control_dt_s / sim.physics_dt_s))
     ticks = round(duration_s / control_dt_s)
+    loop = HeldForceLoop(controller, sim, substeps, disturbance)
     names = ("t", "p", "v", "R", "omega", "p_d", "v_d", "R_d", "omega_d", "forces", "ok", "solve_ms")
     log: dict[str, list] = {name: [] for name in (*names, "predicted_R", "external")}
     survived = True
     for _ in range(ticks):
-        t, state = sim.t, sim.state
-        command = controller.update(t, state, sim.feet)
-        reference = command.reference
+        t, state = loop.t_s, sim.state
         wrench = disturbance(t) if disturbance is not None else None
+        (command,) = loop.run(substeps)
+        reference = command.reference
         values = (
             t, state.p_com_world, state.v_com_world, state.R_world_from_body, state.omega_body,
             reference.p_com_world[0], reference.v_com_world[0], reference.R_world_from_body[0],
@@ -87,9 +84,6 @@ def run(
             log[name].append(value)
         log["predicted_R"].append(command.mpc.predicted_rotations())
         log["external"].append(np.zeros(3) if wrench is None else wrench.force_world)
-        for _ in range(substeps):
-            wrench = disturbance(sim.t) if disturbance is not None else None
-            sim.step(command.mpc.forces_world, controller.in_stance(sim.t), command.swing_feet_world, wrench)
         if fall_check(sim):
             survived = False
             break

@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-LEG_NAMES = ("FL", "FR", "HL", "HR")
+from rfmpc.robot import LEG_NAMES
 
 
 def study_parser(study: str, doc: str) -> argparse.ArgumentParser:

@@ -31,8 +31,9 @@ from rfmpc.config import SIM_POSE, ForceConstraint
 from rfmpc.eampc import EAMPC
 from rfmpc.euler import euler_rate_matrix, euler_zyx_from_rotation, inverse_condition_number
 from rfmpc.gait import STAND, GaitSchedule
-from rfmpc.locomotion import LocomotionController, PoseReference
+from rfmpc.locomotion import LocomotionController
 from rfmpc.mpc import RFMPC
+from rfmpc.reference_sources import PoseReference
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState
 

@@ -23,9 +23,10 @@ from experiments import report
 from experiments.closed_loop import Rollout, run
 from rfmpc.config import SIM_TROT_WALK
 from rfmpc.gait import WALKING_TROT, GaitSchedule
-from rfmpc.locomotion import LocomotionController, RampReference
+from rfmpc.locomotion import LocomotionController
 from rfmpc.mpc import RFMPC
 from rfmpc.reference import PlanarCommand, VelocityRampReference
+from rfmpc.reference_sources import RampReference
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState
 

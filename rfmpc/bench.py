@@ -29,10 +29,11 @@ import qpsolvers
 
 from rfmpc.config import SIM_TROT_WALK, MPCConfig
 from rfmpc.gait import WALKING_TROT, GaitSchedule
-from rfmpc.locomotion import LocomotionController, RampReference
+from rfmpc.locomotion import LocomotionController
 from rfmpc.mpc import RFMPC
 from rfmpc.qp_sparse import first_step_forces, sparse_qp_at_operating_point
 from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference
+from rfmpc.reference_sources import RampReference
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState, rk4_step
 

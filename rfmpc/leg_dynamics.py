@@ -3,39 +3,18 @@
 tau = D(q) ddq + h(q, dq): D the (3, 3) joint-space inertia, h the Coriolis, centrifugal and gravity
 torques, computed by the recursive Newton-Euler algorithm over the ABAD, thigh and shank links
 (the foot's mass is lumped into the shank). Link inertial data are given in :class:`LegInertia`;
-:func:`envs.panther_urdf.leg_inertia` builds them from the URDF's mass model; a test checks D and
+:func:`rfmpc.robot.leg_inertia` builds them from the leg mass model (the URDF's); a test checks D and
 h against PyBullet's own inverse dynamics of the URDF.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
 from rfmpc.leg import SIDE
-from rfmpc.robot import RobotParams
-
-
-@dataclass(frozen=True)
-class LegInertia:
-    """Mass [kg], centre of mass (3,) in the link frame [m] and inertia (3, 3) about it [kg m^2]
-    of the ABAD link, thigh and shank (foot included), in joint order."""
-
-    masses: tuple[float, float, float]
-    coms: tuple[np.ndarray, np.ndarray, np.ndarray]
-    inertias: tuple[np.ndarray, np.ndarray, np.ndarray]
-
-    @cached_property
-    def as_floats(self):
-        """(masses, coms, inertias) as nested tuples of Python floats, for the scalar RNEA."""
-        return (
-            tuple(float(m) for m in self.masses),
-            tuple(tuple(float(x) for x in c) for c in self.coms),
-            tuple(tuple(tuple(float(x) for x in row) for row in np.asarray(i)) for i in self.inertias),
-        )
+from rfmpc.robot import GRAVITY_MPS2, LegInertia, RobotParams
 
 
 def _link_wrench(omega, alpha, accel, mass, com, inertia):
@@ -122,10 +101,12 @@ def inverse_dynamics(
     """(3,) joint torques [N m] for angles, rates and accelerations (3,), base at rest (RNEA).
 
     ``gravity_body`` is the gravitational acceleration in the base frame {B} [m/s^2] (default
-    (0, 0, -9.81), a level base). Each link frame sits at its joint, rotated by the joint angle;
+    (0, 0, -g), a level base). Each link frame sits at its joint, rotated by the joint angle;
     the recursion is :func:`rnea`.
     """
-    gravity = (0.0, 0.0, -9.81) if gravity_body is None else np.asarray(gravity_body, dtype=float).tolist()
+    gravity = (
+        (0.0, 0.0, -GRAVITY_MPS2) if gravity_body is None else np.asarray(gravity_body, dtype=float).tolist()
+    )
     trig = []
     for angle in np.asarray(q, dtype=float).tolist():
         trig += (math.cos(angle), math.sin(angle))

@@ -12,6 +12,7 @@ Leg order everywhere is FL, FR, HL, HR (paper Fig. 2).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -139,3 +140,87 @@ class ActuatorParams:
 
 PANTHER = RobotParams()
 """Panther as published: Table I of the paper and ``get_params.m`` of the authors' code."""
+
+
+@dataclass(frozen=True)
+class LegInertia:
+    """Mass [kg], centre of mass (3,) in the link frame [m] and inertia (3, 3) about it [kg m^2]
+    of the ABAD link, thigh and shank (foot included), in joint order."""
+
+    masses: tuple[float, float, float]
+    coms: tuple[np.ndarray, np.ndarray, np.ndarray]
+    inertias: tuple[np.ndarray, np.ndarray, np.ndarray]
+
+    @cached_property
+    def as_floats(self):
+        """(masses, coms, inertias) as nested tuples of Python floats, for the scalar RNEA."""
+        return (
+            tuple(float(m) for m in self.masses),
+            tuple(tuple(float(x) for x in c) for c in self.coms),
+            tuple(tuple(tuple(float(x) for x in row) for row in np.asarray(i)) for i in self.inertias),
+        )
+
+
+@dataclass(frozen=True)
+class LegMassModel:
+    """Masses [kg] of one leg's links (assumptions; 4 legs x 0.126 kg = 9.2 % of 5.5 kg).
+
+    The paper says only that the legs weigh under 10 % of the total. The controller uses this model
+    for the swing feed-forward of eq. 47 (:func:`leg_inertia`) and the knee inertia of the momentum
+    observer (eq. 52); the simulated robot's URDF is generated from it.
+    """
+
+    abad_kg: float = 0.04
+    thigh_kg: float = 0.05
+    shank_kg: float = 0.035
+    foot_kg: float = 0.001
+
+    @property
+    def leg_kg(self) -> float:
+        """Mass of one whole leg [kg]."""
+        return self.abad_kg + self.thigh_kg + self.shank_kg + self.foot_kg
+
+    def knee_inertia(self, robot: RobotParams = PANTHER) -> float:
+        """Inertia about the knee axis of what the knee moves, shank rod plus foot [kg m^2]."""
+        length = robot.shank_length_m
+        return self.shank_kg * length**2 / 3.0 + self.foot_kg * length**2
+
+
+ABAD_LINK_INERTIA_KGM2 = 1e-5
+"""Principal moments of the small ABAD link [kg m^2] (assumption)."""
+FOOT_LINK_INERTIA_KGM2 = 1e-8
+"""Principal moments of the foot link, a near point mass [kg m^2] (assumption)."""
+JOINT_LIMITS_RAD = {"abad": (-0.7, 0.7), "hip": (-2.2, 2.2), "knee": (-2.7, -0.2)}
+"""Joint ranges [rad] (assumptions: knees bend backward only)."""
+
+
+def leg_inertia(leg: int, robot: RobotParams = PANTHER, legs: LegMassModel | None = None) -> LegInertia:
+    """The links of leg ``leg`` (0..3) under the mass model ``legs``, as :class:`LegInertia`.
+
+    Thin rods for thigh and shank, the foot lumped into the shank; the Panther URDF
+    (``envs.panther_urdf``) is generated from the same model, and a test checks the two agree.
+    """
+    legs = LegMassModel() if legs is None else legs
+    side = 1.0 if LEG_NAMES[leg].endswith("L") else -1.0
+    l1, l2 = robot.thigh_length_m, robot.shank_length_m
+    shank_mass = legs.shank_kg + legs.foot_kg
+    shank_com = (legs.shank_kg * (-l2 / 2) + legs.foot_kg * (-l2)) / shank_mass
+    # rod about its own centre, moved to the lumped centre of mass (parallel axis), plus the foot
+    rod = np.array(rod_inertia(legs.shank_kg, l2))
+    foot_own = FOOT_LINK_INERTIA_KGM2
+    shank_transverse = (
+        rod[0] + legs.shank_kg * (-l2 / 2 - shank_com) ** 2 + legs.foot_kg * (-l2 - shank_com) ** 2 + foot_own
+    )
+    return LegInertia(
+        masses=(legs.abad_kg, legs.thigh_kg, shank_mass),
+        coms=(np.array([0.0, side * robot.abad_offset_m / 2, 0.0]), np.array([0.0, 0.0, -l1 / 2]),
+              np.array([0.0, 0.0, shank_com])),
+        inertias=(np.diag([ABAD_LINK_INERTIA_KGM2] * 3), np.diag(rod_inertia(legs.thigh_kg, l1)),
+                  np.diag([shank_transverse, shank_transverse, rod[2] + foot_own])),
+    )  # fmt: skip
+
+
+def rod_inertia(mass: float, length: float) -> tuple[float, float, float]:
+    """Inertia of a thin rod along z about its centre (plus a small radial term)."""
+    transverse = mass * length**2 / 12.0
+    return transverse, transverse, 1e-7

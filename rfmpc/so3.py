@@ -1,10 +1,13 @@
 """SO(3) and so(3) helpers: hat, vee, exponential and logarithm maps, and the matrix N of eq. 14.
 
 Conventions (paper Sec. II-A, authors' ``hatMap.m`` / ``veeMap.m``): ``hat(v) @ w == cross(v, w)``;
-``vec`` stacks columns (column-major), so ``vec(hat(v)) == N @ v``.
+``vec`` stacks columns (column-major), so ``vec(hat(v)) == N @ v``. Quaternions, where a sensor or
+a wire frame carries one, are (w, x, y, z) and converted to rotation matrices at that edge.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -162,3 +165,45 @@ def log_many(rotations: np.ndarray) -> np.ndarray:
     for index in np.flatnonzero(near_pi):
         out[index] = log(r[index])
     return out
+
+
+def rotation_from_quaternion(quaternion_wxyz) -> np.ndarray:
+    """(3, 3) rotation of a unit quaternion (w, x, y, z) (Hamilton convention, body to world).
+
+    The quaternion is normalised first (a sensor's is unit only to its float precision). Runs on
+    Python floats: it is called once per IMU sample.
+    """
+    w, x, y, z = (float(c) for c in quaternion_wxyz)
+    scale = 2.0 / (w * w + x * x + y * y + z * z)
+    xx, yy, zz = scale * x * x, scale * y * y, scale * z * z
+    xy, xz, yz = scale * x * y, scale * x * z, scale * y * z
+    wx, wy, wz = scale * w * x, scale * w * y, scale * w * z
+    return np.array(
+        [
+            [1.0 - yy - zz, xy - wz, xz + wy],
+            [xy + wz, 1.0 - xx - zz, yz - wx],
+            [xz - wy, yz + wx, 1.0 - xx - yy],
+        ]
+    )
+
+
+def quaternion_multiply(a, b) -> tuple[float, float, float, float]:
+    """Hamilton product a b of two quaternions (w, x, y, z): the rotation b, then a."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def quaternion_from_rotation_vector(v) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) of exp(hat(v)), v (3,) [rad]."""
+    vx, vy, vz = (float(c) for c in v)
+    angle = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if angle < _SMALL_ANGLE:
+        return 1.0, 0.5 * vx, 0.5 * vy, 0.5 * vz
+    s = math.sin(0.5 * angle) / angle
+    return math.cos(0.5 * angle), s * vx, s * vy, s * vz

@@ -21,9 +21,9 @@ import numpy as np
 
 from rfmpc.gait import TIME_EPS_S
 from rfmpc.reference import HorizonReference
-from rfmpc.robot import PANTHER, RobotParams
+from rfmpc.robot import GRAVITY_MPS2, PANTHER, RobotParams
 from rfmpc.so3 import rot_y, rot_z
-from rfmpc.srb import BodyState, rk4_step
+from rfmpc.srb import GRAVITY_WORLD, BodyState, rk4_step
 
 
 @dataclass(frozen=True)
@@ -192,7 +192,7 @@ def solve_twist_jump(spec: TwistJumpSpec, robot: RobotParams = PANTHER) -> Twist
                     shoulder = p + rotation @ ca.SX(shoulders_body[leg])
                     reach = shoulder - ca.SX(feet[leg])
                     bound(ca.dot(reach, reach), 0.0, spec.reach_m**2)
-        acceleration = total_force / mass + np.array([0.0, 0.0, -9.81])
+        acceleration = total_force / mass + GRAVITY_WORLD
         inertia_omega = inertia * omega
         omega_dot = (rotation.T @ torque - ca.cross(omega, inertia_omega)) / inertia
         omega_mid = omega + 0.5 * h * omega_dot
@@ -234,8 +234,8 @@ def solve_twist_jump(spec: TwistJumpSpec, robot: RobotParams = PANTHER) -> Twist
     lbx[front_phase_two] = 0.0
     ubx[front_phase_two] = 0.0
     guess = np.zeros((8, 3))
-    guess[:4] = 0.25 * mass * 9.81 * normal
-    guess[6:8] = 0.5 * mass * 9.81 * normal
+    guess[:4] = 0.25 * mass * GRAVITY_MPS2 * normal
+    guess[6:8] = 0.5 * mass * GRAVITY_MPS2 * normal
     solver = ca.nlpsol(
         "twist_jump",
         "ipopt",

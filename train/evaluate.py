@@ -39,9 +39,9 @@ import envs  # noqa: F401 - registers the Panther ids
 from envs.disturbance import Push
 from rfmpc import so3
 from rfmpc.euler import euler_zyx_from_rotation
+from rfmpc.robot import LEG_NAMES
 
 DEFAULT_PUSH_DURATION_S = 0.2
-LEG_NAMES = ("FL", "FR", "HL", "HR")
 REQUIRED_KEYS = (
     "survived",
     "mean_vel_error_mps",

@@ -14,15 +14,34 @@ IDS = ("Panther/Trot-v0", "Panther/Bound-v0", "Panther/Pose-v0", "Panther/Balanc
 BACKENDS = ("pybullet", "srb")
 
 
+WRAPPED_NOTICE = "is different from the unwrapped version"
+"""Gymnasium's own notice for any env passed to check_env with its wrappers (TimeLimit of the
+registration, OrderEnforcing, PassiveEnvChecker): the one warning not turned into an error."""
+
+
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_gymnasium_check_env_passes_without_warnings(env_id, backend):
-    """All of gymnasium's ``check_env``, step determinism and render checks included; warnings fail."""
-    env = gymnasium.make(env_id, backend=backend, render_mode="rgb_array", timing_in_info=False).unwrapped
+@pytest.mark.parametrize("unwrapped", [True, False], ids=["unwrapped", "as-made"])
+def test_gymnasium_check_env_passes_on_the_default_env_without_warnings(env_id, backend, unwrapped):
+    """All of gymnasium's ``check_env``, step determinism and render checks included, on the env as
+    ``gymnasium.make`` gives it (no option set); warnings fail."""
+    made = gymnasium.make(env_id, backend=backend, render_mode="rgb_array")
+    env = made.unwrapped if unwrapped else made
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=f".*{WRAPPED_NOTICE}")
         env_checker.check_env(env, skip_render_check=False)
-    env.close()
+    made.close()
+
+
+def test_the_wall_clock_solve_time_is_in_info_only_when_asked():
+    env = gymnasium.make("Panther/Trot-v0", backend="srb")
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(17, dtype=np.float32))
+    assert "mpc_solve_ms" not in info and env.unwrapped.last_mpc_solve_ms > 0.0
+    timed = gymnasium.make("Panther/Trot-v0", backend="srb", timing_in_info=True)
+    timed.reset(seed=0)
+    assert timed.step(np.zeros(17, dtype=np.float32))[4]["mpc_solve_ms"] > 0.0
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -34,7 +53,7 @@ def test_same_seed_gives_an_identical_rollout_and_reward_terms_sum(backend):
         for _ in range(25):  # 1 s of trot under random actions
             obs, reward, _, _, info = env.step(rng.uniform(-0.5, 0.5, 17).astype(np.float32))
             assert reward == pytest.approx(sum(info["reward_terms"].values()))
-            assert info["qp_status"] == ["solved"] and info["mpc_solve_ms"] > 0.0
+            assert info["qp_status"] == ["solved"] and env.unwrapped.last_mpc_solve_ms > 0.0
             trace.append(obs)
             rewards.append(reward)
         return np.array(trace), rewards
@@ -60,7 +79,7 @@ def test_zero_action_trots_forward_like_the_baseline(backend):
     for _ in range(50):  # 2 s
         _, _, terminated, _, info = env.step(np.zeros(17, dtype=np.float32))
         assert not terminated
-    body = env.unwrapped._body
+    body = env.unwrapped.controller_body
     assert body.p_com_world[0] > 0.5 and abs(body.p_com_world[2] - 0.2) < 0.02
     assert info["reward_terms"]["tracking"] > 0.5
     env.close()
@@ -73,7 +92,7 @@ def test_zero_action_bounds_at_one_metre_per_second(backend):
     for _ in range(100):  # 4 s
         _, _, terminated, _, info = env.step(np.zeros(17, dtype=np.float32))
         assert not terminated and info["qp_failures"] == 0
-    body = env.unwrapped._body
+    body = env.unwrapped.controller_body
     assert body.p_com_world[0] > 2.5  # measured 3.5 m after 4 s (ramp at 1 m/s^2 to 1 m/s)
     env.close()
 
@@ -107,7 +126,7 @@ def test_a_lateral_push_moves_the_body_sideways_and_is_recovered(backend):
     for _ in range(75):  # 3 s
         _, _, terminated, _, _ = env.step(np.zeros(17, dtype=np.float32))
         assert not terminated
-        lateral.append(env.unwrapped._body.v_com_world[1])
+        lateral.append(env.unwrapped.controller_body.v_com_world[1])
     # measured peaks 0.34 (srb) and 0.39 m/s (pybullet) right after the push, about 0.03 at the end
     assert max(lateral[10:20]) > 0.2 and abs(lateral[-1]) < 0.1
     env.close()
@@ -140,7 +159,10 @@ def test_balance_keeps_the_body_level_on_the_rocking_platform(backend):
     # estimator, whose IMU attitude noise is 0.005 rad), 0.0025 rad (pybullet on ground truth)
     assert max(tilt) < 0.035
     if backend == "pybullet":
-        assert env.unwrapped._platform.tilt_rad() > 0.1 and env.unwrapped._platform.feet_on_board().all()
+        assert (
+            env.unwrapped.plant.platform.tilt_rad() > 0.1
+            and env.unwrapped.plant.platform.feet_on_board().all()
+        )
     env.close()
 
 
@@ -160,7 +182,7 @@ def test_pybullet_runs_on_the_estimator_and_the_observer_by_default_or_on_ground
             height_error.append(seen.p_com_world[2] - truth.p_com_world[2])
             speed.append(truth.v_com_world[0])
         results[env.unwrapped.state_source] = (np.abs(height_error).max(), np.mean(speed[25:]))
-        gait = env.unwrapped._controller.gait
+        gait = env.unwrapped.stack.controller.gait
         assert isinstance(gait, EventBasedGait) == (not options)
         if not options:
             kinds = [kind for _, _, kind in gait.touchdown_times]

@@ -5,9 +5,9 @@ import pybullet
 import pytest
 from pybullet_utils import bullet_client
 
-from envs.panther_urdf import JOINT_NAMES, URDF_PATH, LegMassModel, panther_urdf, realizable_inertia
+from envs.panther_urdf import JOINT_NAMES, URDF_PATH, panther_urdf, realizable_inertia
 from rfmpc.leg import foot_jacobian, foot_position_body
-from rfmpc.robot import LEG_NAMES, PANTHER
+from rfmpc.robot import LEG_NAMES, PANTHER, LegMassModel
 
 
 @pytest.fixture(scope="module")
@@ -102,8 +102,8 @@ def test_link_lengths_at_zero_angles(sim):
 
 
 def test_leg_dynamics_match_pybullet_inverse_dynamics(sim):
-    from envs.panther_urdf import leg_inertia
     from rfmpc.leg_dynamics import bias_torques, inverse_dynamics, mass_matrix
+    from rfmpc.robot import leg_inertia
 
     client, _ = sim
     robot = client.loadURDF(str(URDF_PATH), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True,

@@ -10,7 +10,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from envs.panther_urdf import LegMassModel, leg_inertia
 from envs.pybullet_sim import PyBulletPanther, quaternion_from_rotation, rotation_from_quaternion
 from rfmpc import so3
 from rfmpc.bound_reference import BoundingPlan
@@ -18,10 +17,11 @@ from rfmpc.config import EXP_BOUND, EXP_POSE, EXP_TROT_RUN, EXP_TROT_WALK, SIM_B
 from rfmpc.gait import RUNNING_TROT, STAND, WALKING_TROT, GaitParams, GaitSchedule
 from rfmpc.leg import feet_world
 from rfmpc.leg_control import SwingGains, leg_torques
-from rfmpc.locomotion import BoundingReference, LocomotionController, PoseReference, RampReference
+from rfmpc.locomotion import LocomotionController
 from rfmpc.mpc import RFMPC
 from rfmpc.reference import PlanarCommand, VelocityRampReference
-from rfmpc.robot import PANTHER, ActuatorParams
+from rfmpc.reference_sources import BoundingReference, PoseReference, RampReference
+from rfmpc.robot import PANTHER, ActuatorParams, LegMassModel, leg_inertia
 from rfmpc.swing import swing_foot_state
 
 LEGS = tuple(leg_inertia(leg) for leg in range(4))
@@ -335,7 +335,8 @@ def trot_with_estimator(sim, gait, steps, contacts):
     """Trot at 0.5 m/s on ground truth while a complementary filter runs on a noisy IMU and
     ``contacts(measurement, gait)``; returns the gait and the per-step errors after 0.5 s."""
     from envs.imu import SimulatedImu
-    from rfmpc.estimation import ComplementaryFilter
+    from rfmpc.estimation import ComplementaryFilter, ImuReading
+    from rfmpc.so3 import rotation_from_quaternion
 
     start = sim.reset()
     ramp = VelocityRampReference(PANTHER, PlanarCommand(vx=0.5), accel_mps2=0.5)
@@ -349,7 +350,9 @@ def trot_with_estimator(sim, gait, steps, contacts):
         acceleration = (m.body.v_com_world - previous) / sim.physics_dt_s if step else np.zeros(3)
         previous = m.body.v_com_world
         torques = controller.joint_torques(sim.t, m.body, m.q, m.dq)
-        estimate = estimator.update(imu.read(m.body, acceleration), m.q, m.dq, contacts(m, gait))
+        quaternion, gyro, accel = imu.read(m.body, m.quaternion_wxyz, acceleration)
+        reading = ImuReading(rotation_from_quaternion(quaternion), gyro, accel)
+        estimate = estimator.update(reading, m.q, m.dq, contacts(m, gait))
         if step > 500:
             reference = controller.last_command.reference
             errors["height"].append(estimate.p_com_world[2] - m.body.p_com_world[2])

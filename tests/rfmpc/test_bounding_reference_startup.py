@@ -6,8 +6,8 @@ import pytest
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.errors import ConfigError
 from rfmpc.gait import GaitParams, GaitSchedule
-from rfmpc.locomotion import BoundingReference
 from rfmpc.reference import PlanarCommand, weight_sharing_forces
+from rfmpc.reference_sources import BoundingReference
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState
 

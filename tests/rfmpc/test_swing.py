@@ -70,9 +70,10 @@ def test_a_zero_phase_rate_holds_the_foot_and_bad_inputs_are_refused():
 def test_the_controller_servoes_each_swing_from_its_lift_off_to_a_foothold_held_between_ticks():
     from rfmpc.config import EXP_TROT_WALK
     from rfmpc.gait import WALKING_TROT, GaitSchedule
-    from rfmpc.locomotion import LocomotionController, RampReference
+    from rfmpc.locomotion import LocomotionController
     from rfmpc.mpc import RFMPC
     from rfmpc.reference import PlanarCommand, VelocityRampReference
+    from rfmpc.reference_sources import RampReference
     from rfmpc.robot import PANTHER
     from rfmpc.srb import BodyState
 
@@ -125,9 +126,10 @@ def test_a_plan_without_swing_duration_gets_the_same_swing_targets():
     """The gaits give T_sw directly; other plans get the finite-difference phase rate: same result."""
     from rfmpc.config import EXP_TROT_WALK
     from rfmpc.gait import WALKING_TROT, GaitSchedule
-    from rfmpc.locomotion import LocomotionController, RampReference
+    from rfmpc.locomotion import LocomotionController
     from rfmpc.mpc import RFMPC
     from rfmpc.reference import PlanarCommand, VelocityRampReference
+    from rfmpc.reference_sources import RampReference
     from rfmpc.robot import PANTHER
     from rfmpc.srb import BodyState
 

@@ -1,0 +1,114 @@
+"""Panther in PyBullet as the robot behind the stack: :class:`rfmpc.stack.JointCommand` in,
+:class:`rfmpc.stack.Measurement` out, one physics step at a time.
+
+What the robot would measure is simulated here: a noisy, biased IMU (:class:`envs.imu.SimulatedImu`)
+and the joint encoders; the applied torques stand in for the motors' torque estimates; the
+simulator's base state comes along as ground truth (for reward, termination and ground-truth
+control). The joints behave like the motor drivers: the command's PD law plus feed-forward on the
+latest joint state, saturated at the actuator limit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.imu import ImuNoise, SimulatedImu
+from envs.pybullet_sim import PyBulletPanther, SimulatedState
+from envs.world import World
+from rfmpc.robot import PANTHER, ActuatorParams, RobotParams
+from rfmpc.srb import BodyState
+from rfmpc.stack import JointCommand, Measurement
+
+
+class PyBulletBackend:
+    """The multibody Panther in its own PyBullet client.
+
+    Args:
+        robot: the constants the URDF was generated from.
+        physics_dt_s: physics step [s].
+        friction: ground friction coefficient.
+        mass_scale: factor on every link's mass and inertia (model mismatch: the controller keeps
+            the nominal model).
+        world: the ground (a rocking platform is built into the scene if it has one).
+        imu: simulate the IMU (False: measurements carry no IMU fields, for ground-truth control).
+        imu_noise: the IMU's noise and bias levels.
+        actuators: joint torque limits of the simulated drivers.
+        render: open PyBullet's GUI.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams = PANTHER,
+        physics_dt_s: float = 1e-3,
+        friction: float = 1.0,
+        mass_scale: float = 1.0,
+        world: World | None = None,
+        imu: bool = True,
+        imu_noise: ImuNoise | None = None,
+        actuators: ActuatorParams | None = None,
+        render: bool = False,
+    ) -> None:
+        self.world = World() if world is None else world
+        self.sim = PyBulletPanther(robot, physics_dt_s, friction, render, mass_scale=mass_scale)
+        self.physics_dt_s = self.sim.physics_dt_s
+        self.platform = None
+        if self.world.rocking is not None:
+            from envs.platform import RockingPlatform
+
+            self.platform = RockingPlatform(self.sim, self.world.rocking, self.world.ground_height_m)
+        self.imu, self.imu_noise = bool(imu), imu_noise
+        self._limit = (ActuatorParams() if actuators is None else actuators).max_torque_Nm
+        self._imu: SimulatedImu | None = None
+        self._state: SimulatedState | None = None
+
+    def reset(self, rng: np.random.Generator, height_m: float) -> Measurement:
+        """Stand the robot at rest, its base ``height_m`` above the feet on the world's ground; a new
+        IMU (biases drawn from ``rng``). Returns the first measurement (t = 0)."""
+        self._steps = 0
+        self._state = self.sim.reset(height_m=height_m, ground_z_m=self.world.ground_height_m)
+        self._tau = np.zeros(12)
+        self._imu = SimulatedImu(rng, self.imu_noise) if self.imu else None
+        return self._measurement(np.zeros(3))
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time since the reset [s]."""
+        return self._steps * self.physics_dt_s
+
+    @property
+    def truth(self) -> BodyState:
+        """The simulator's base state now."""
+        return self._state.body
+
+    @property
+    def state(self) -> SimulatedState:
+        """The simulator's whole state now."""
+        return self._state
+
+    def step(self, command: JointCommand, external_force_world: np.ndarray | None = None) -> Measurement:
+        """Apply ``command`` (and a (3,) force [N] at the base CoM, if given) for one physics step."""
+        before = self._state
+        limit = self._limit
+        tau = np.minimum(np.maximum(command.torques(before.q, before.dq), -limit), limit)
+        if self.platform is not None:
+            self.platform.drive(self.t_s)
+        self.sim.step(tau, external_force_world)
+        self._steps += 1
+        self._state = self.sim.measure(contacts=False)
+        self._tau = tau
+        return self._measurement((self._state.body.v_com_world - before.body.v_com_world) / self.physics_dt_s)
+
+    def _measurement(self, acceleration_world: np.ndarray) -> Measurement:
+        state = self._state
+        if self._imu is None:
+            return Measurement(self.t_s, state.q, state.dq, tau=self._tau, ground_truth=state.body)
+        quaternion, gyro, accel = self._imu.read(state.body, state.quaternion_wxyz, acceleration_world)
+        return Measurement(self.t_s, state.q, state.dq, quaternion, gyro, accel, self._tau, state.body)
+
+    def camera_image(self, target_world: np.ndarray) -> np.ndarray:
+        """(240, 320, 3) uint8 frame of the scene (TinyRenderer)."""
+        return self.sim.camera_image(target_world)
+
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        self.sim.close()

@@ -1,0 +1,77 @@
+"""The paper's single-rigid-body plant as a backend: forces in (through
+:class:`envs.loops.HeldForceLoop`), the body state and kinematic joint angles out.
+
+The plant has no legs: its joints are the inverse kinematics of the kinematic feet, and their rates
+the difference of those angles over the last physics step; it has no IMU, so the controller runs on
+the ground truth and the schedule.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.srb_sim import SRBSimulator
+from envs.world import World
+from rfmpc.leg import inverse_kinematics
+from rfmpc.robot import PANTHER, RobotParams
+from rfmpc.srb import BodyState
+from rfmpc.stack import Measurement
+
+
+class SRBBackend:
+    """The SRB plant with four kinematic feet.
+
+    Args:
+        robot: the plant's mass and inertia (scale them for model mismatch: the controller keeps
+            its own model) and geometry.
+        physics_dt_s: physics step [s].
+        friction: ground Coulomb coefficient (tangential forces clipped to it).
+        world: the ground (a rocking platform moves the support plane).
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams = PANTHER,
+        physics_dt_s: float = 1e-3,
+        friction: float = 1.0,
+        world: World | None = None,
+    ) -> None:
+        self.robot, self.physics_dt_s, self.friction = robot, float(physics_dt_s), float(friction)
+        self.world = World() if world is None else world
+        self.sim: SRBSimulator | None = None
+
+    def reset(self, rng: np.random.Generator, height_m: float) -> Measurement:
+        """The body at rest ``height_m`` above the feet, under the shoulders on the world's ground
+        (``rng`` is unused: the plant has no sensor noise)."""
+        ground = self.world.ground_height_m
+        body = BodyState(np.array([0.0, 0.0, ground + height_m]), np.zeros(3), np.eye(3), np.zeros(3))
+        motion = None
+        if self.world.rocking is not None:
+            rocking = self.world.rocking
+            motion = lambda t_s: rocking.top_frame(t_s, ground)  # noqa: E731
+        feet = self.robot.nominal_feet_world() + np.array([0.0, 0.0, ground])
+        self.sim = SRBSimulator(self.robot, body, feet, self.physics_dt_s, friction=self.friction,
+                                ground_motion=motion)  # fmt: skip
+        self._q = self.joint_angles()
+        return self.measure(self._q)
+
+    @property
+    def truth(self) -> BodyState:
+        """The plant's body state now."""
+        return self.sim.state
+
+    def joint_angles(self) -> np.ndarray:
+        """(12,) joint angles that put the feet (contact points) where the plant has them."""
+        body, robot = self.sim.state, self.robot
+        centres = self.sim.feet + np.array([0.0, 0.0, robot.foot_radius_m])
+        relative = (centres - body.p_com_world) @ body.R_world_from_body - robot.hip_positions_body
+        return np.concatenate([inverse_kinematics(leg, relative[leg], robot) for leg in range(4)])
+
+    def measure(self, q_one_step_ago: np.ndarray, t_s: float = 0.0) -> Measurement:
+        """The state at ``t_s`` [s] (now): ground truth, joint angles, and their rates against
+        ``q_one_step_ago``."""
+        q = self.joint_angles()
+        return Measurement(t_s, q, (q - q_one_step_ago) / self.physics_dt_s, ground_truth=self.sim.state)
+
+    def close(self) -> None:
+        """Nothing to release."""

@@ -1,0 +1,69 @@
+"""``Panther/Pose-v0``: body pose control on all four feet (Table II Pose gains).
+
+Command: (height offset [m], pitch [rad], yaw [rad]) of the commanded pose, held from t = 0
+(default the nominal stand). Reward: pose tracking exp(-|log(R_cmd^T R)|^2 / 0.1^2), yaw rate
+toward 0, height toward the commanded height, alive, failed QPs (no tilt term: pitch is commanded).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from envs.rocking import RockingMotion
+from envs.tasks.base import height_error, pose_tracking, tilt, yaw_rate_tracking
+from envs.world import World
+from rfmpc.fall import LOCOMOTION_FALL, FallLimits
+from rfmpc.robot import PANTHER
+from rfmpc.srb import BodyState
+from rfmpc.stack import PoseSpec, StackConfig, preset
+
+POSE_WEIGHTS = {
+    "tracking": 1.0,
+    "yaw_rate": 0.5,
+    "tilt": 0.0,
+    "height": -20.0,
+    "alive": 0.2,
+    "qp_failure": -1.0,
+}
+"""Default reward weights of the pose task."""
+
+
+def pose_spec(command: np.ndarray, world: World) -> PoseSpec:
+    """The held pose of a (height offset, pitch, yaw) command over the world's ground."""
+    dz, pitch, yaw = (float(c) for c in command)
+    return PoseSpec(dz, pitch, yaw, world.ground_height_m)
+
+
+def pose_kernels(truth: BodyState, command: np.ndarray, qp_failures: int, world: World) -> dict[str, float]:
+    """Pose tracking, yaw rate toward 0, tilt, height toward the commanded, alive, failed QPs."""
+    spec = pose_spec(command, world)
+    return {
+        "tracking": pose_tracking(truth, spec.R_world_from_body),
+        "yaw_rate": yaw_rate_tracking(truth, 0.0),
+        "tilt": tilt(truth),
+        "height": height_error(truth, float(spec.p_com_world(PANTHER)[2])),
+        "alive": 1.0,
+        "qp_failure": float(qp_failures),
+    }
+
+
+@dataclass(frozen=True)
+class PoseTask:
+    """Pose control on flat ground."""
+
+    name: str = "pose"
+    default_command: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    reward_weights: dict[str, float] = field(default_factory=lambda: dict(POSE_WEIGHTS))
+    fall_limits: FallLimits = LOCOMOTION_FALL
+
+    def world(self, platform_motion: RockingMotion | None) -> World:
+        """Flat ground."""
+        return World()
+
+    def stack_config(self, gains: str, command: np.ndarray) -> StackConfig:
+        """The pose preset holding ``command``."""
+        return preset("pose", gains, reference=pose_spec(command, self.world(None)))
+
+    reward_kernels = staticmethod(pose_kernels)

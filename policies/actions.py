@@ -1,0 +1,146 @@
+"""Action parameterisations: what a policy's action means to the robot stack.
+
+Each maps a vector in the box [-1, 1]^size to :class:`rfmpc.stack.StackInputs`, every entry scaled
+to a documented physical range, and applies it through :meth:`rfmpc.stack.LocomotionStack.set_inputs`.
+The zero action is always the pure RF-MPC baseline (the configured gait, eq. 50 footholds, the
+task's reference). Gait timing waits for the end of the gait's start-up stance (0.525 s into the
+trot, 0.23 s into the bound) and is ignored by always-stance gaits (pose, balance).
+
+Adding one: a class with ``name``, ``size``, ``ranges`` and ``apply(stack, action, t_s)``, and its
+entry in :data:`ACTIONS`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from rfmpc.errors import ConfigError
+from rfmpc.stack import LocomotionStack, StackInputs
+
+DURATION_RANGE = 0.3
+"""Stance and swing durations at +-1: +-30 % of the gait's."""
+PHASE_RANGE = 0.05
+"""Per-leg phase shift at +-1, applied once per decision: +-0.05 of the period."""
+FOOTHOLD_RANGE_M = 0.05
+"""Foothold residual (x, y) at +-1, world frame: +-0.05 m about eq. 50."""
+VELOCITY_RANGE_MPS = 0.3
+"""Forward-velocity command offset at +-1: +-0.3 m/s (velocity references only)."""
+HEIGHT_RANGE_M = 0.03
+"""Body height offset at +-1: +-0.03 m."""
+PITCH_RANGE_RAD = 0.15
+"""Body pitch offset at +-1: +-0.15 rad."""
+
+
+class ActionParameterization(Protocol):
+    """A policy's action space over the stack."""
+
+    name: str
+    """Its name in :data:`ACTIONS`."""
+    size: int
+    """Length of the action vector (each entry in [-1, 1])."""
+    ranges: tuple[tuple[str, str], ...]
+    """(entries, meaning and range at +-1) per group of entries, for documentation."""
+
+    def apply(self, stack: LocomotionStack, action: np.ndarray, t_s: float) -> None:
+        """Set the stack's inputs for ``action`` (size,), already clipped to [-1, 1], from ``t_s`` [s]."""
+        ...
+
+
+def _timing(stack: LocomotionStack, action: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """Stance and swing durations [s] and the (4,) phase shift of action entries 0-5."""
+    gait = stack.config.gait
+    stance = gait.stance_s * (1.0 + DURATION_RANGE * action[0])
+    swing = gait.swing_s * (1.0 + DURATION_RANGE * action[1])
+    return stance, swing, PHASE_RANGE * action[2:6]
+
+
+@dataclass(frozen=True)
+class GaitFootholdBodyAction:
+    """17 entries: gait timing, foothold residuals and body-reference offsets.
+
+    ========  =====================================================  ==============
+    index     meaning                                                range at +-1
+    ========  =====================================================  ==============
+    0, 1      stance and swing duration, relative to the gait's      +-30 %
+    2-5       phase shift of legs FL, FR, HL, HR, once per decision  +-0.05 period
+    6-13      foothold residual (x, y) per leg, world frame          +-0.05 m
+    14        forward-velocity command offset (velocity tasks)       +-0.3 m/s
+    15        body height offset                                     +-0.03 m
+    16        body pitch offset                                      +-0.15 rad
+    ========  =====================================================  ==============
+    """
+
+    name: str = "gait_footholds_body"
+    size: int = 17
+    ranges: tuple[tuple[str, str], ...] = (
+        ("0, 1", "stance and swing duration, relative to the gait's: +-30 %"),
+        ("2-5", "phase shift of legs FL, FR, HL, HR, once per decision: +-0.05 of the period"),
+        ("6-13", "foothold residual (x, y) per leg, world frame: +-0.05 m"),
+        ("14", "forward-velocity command offset (velocity tasks): +-0.3 m/s"),
+        ("15", "body height offset: +-0.03 m"),
+        ("16", "body pitch offset: +-0.15 rad"),
+    )
+
+    def apply(self, stack: LocomotionStack, action: np.ndarray, t_s: float) -> None:
+        """See the class docstring."""
+        stance, swing, shift = _timing(stack, action)
+        offsets = np.zeros((4, 3))
+        offsets[:, :2] = FOOTHOLD_RANGE_M * action[6:14].reshape(4, 2)
+        stack.set_inputs(
+            StackInputs(
+                stance_s=stance, swing_s=swing, phase_shift=shift, foothold_offsets_world=offsets,
+                command_offset=(VELOCITY_RANGE_MPS * action[14], 0.0, 0.0),
+                height_offset_m=HEIGHT_RANGE_M * action[15], pitch_offset_rad=PITCH_RANGE_RAD * action[16],
+            ),
+            t_s,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class GaitTimingAction:
+    """6 entries: gait timing only (footholds from eq. 50, the task's reference untouched).
+
+    ========  =====================================================  ==============
+    index     meaning                                                range at +-1
+    ========  =====================================================  ==============
+    0, 1      stance and swing duration, relative to the gait's      +-30 %
+    2-5       phase shift of legs FL, FR, HL, HR, once per decision  +-0.05 period
+    ========  =====================================================  ==============
+    """
+
+    name: str = "gait_timing"
+    size: int = 6
+    ranges: tuple[tuple[str, str], ...] = (
+        ("0, 1", "stance and swing duration, relative to the gait's: +-30 %"),
+        ("2-5", "phase shift of legs FL, FR, HL, HR, once per decision: +-0.05 of the period"),
+    )
+
+    def apply(self, stack: LocomotionStack, action: np.ndarray, t_s: float) -> None:
+        """See the class docstring."""
+        stance, swing, shift = _timing(stack, action)
+        stack.set_inputs(StackInputs(stance_s=stance, swing_s=swing, phase_shift=shift), t_s)
+
+
+ACTIONS: dict[str, ActionParameterization] = {
+    action.name: action for action in (GaitFootholdBodyAction(), GaitTimingAction())
+}
+"""Every action parameterisation, by name."""
+
+
+def action_parameterization(spec: str | ActionParameterization) -> ActionParameterization:
+    """The parameterisation named ``spec`` in :data:`ACTIONS`, or ``spec`` itself.
+
+    Raises:
+        ConfigError: an unknown name, or an object without a positive integer ``size`` and ``apply``.
+    """
+    if isinstance(spec, str):
+        if spec not in ACTIONS:
+            raise ConfigError(f"action must be one of {sorted(ACTIONS)} or a parameterisation, got {spec!r}")
+        return ACTIONS[spec]
+    size = getattr(spec, "size", None)
+    if not (isinstance(size, int) and size > 0 and callable(getattr(spec, "apply", None))):
+        raise ConfigError(f"action must have a positive integer size and an apply method, got {spec!r}")
+    return spec

@@ -1,0 +1,630 @@
+"""The whole robot stack of paper Fig. 8 behind one call per servo step, the same in simulation and
+on hardware.
+
+:class:`LocomotionStack` is built from one frozen :class:`StackConfig` and holds the state
+estimator (complementary filter, eq. 51), the contact detection (knee momentum observer, eq. 52,
+inside the event-based gait), the gait schedule, the reference source, RF-MPC and the leg control
+(stance torques from the MPC forces, swing control of eqs. 47-49)::
+
+    stack = LocomotionStack.from_config(preset("walking_trot"))
+    stack.reset(first_measurement)
+    while running:
+        command = stack.step(measurement)  # Measurement in, JointCommand out, every servo step
+
+The inputs a policy chooses (gait timing, footholds, body-reference offsets) reach the stack only
+through :meth:`LocomotionStack.set_inputs`. A plant driven by forces rather than joint torques (the
+single-rigid-body plant of the paper's studies) calls :meth:`LocomotionStack.update` at the MPC rate
+instead of :meth:`LocomotionStack.step`.
+
+The module needs numpy and the QP solvers only: no simulator, no learning library.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from enum import StrEnum
+
+import numpy as np
+
+from rfmpc.bound_reference import BoundingPlan
+from rfmpc.config import (
+    EXP_POSE,
+    EXP_TROT_RUN,
+    EXP_TROT_WALK,
+    SIM_BOUND,
+    SIM_POSE,
+    SIM_TROT_WALK,
+    MPCConfig,
+)
+from rfmpc.contact import KneeMomentumObserver
+from rfmpc.errors import ConfigError
+from rfmpc.estimation import ComplementaryFilter, ImuReading
+from rfmpc.event_gait import EventBasedGait
+from rfmpc.gait import RUNNING_TROT, STAND, WALKING_TROT, GaitParams, GaitSchedule
+from rfmpc.leg import feet_position_body
+from rfmpc.leg_control import SwingGains
+from rfmpc.locomotion import LocomotionCommand, LocomotionController
+from rfmpc.mpc import RFMPC
+from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference
+from rfmpc.reference_sources import BodyOffsetReference, BoundingReference, PoseReference, RampReference
+from rfmpc.robot import PANTHER, ActuatorParams, LegMassModel, RobotParams, leg_inertia
+from rfmpc.so3 import rot_y, rot_z, rotation_from_quaternion
+from rfmpc.solvers import make_solver
+from rfmpc.srb import BodyState
+from rfmpc.timing import LoopTiming
+
+N_JOINTS = 12
+_ZERO_GAINS = np.zeros(N_JOINTS)
+_ZERO_GAINS.flags.writeable = False
+
+
+# --- what goes in and out every servo step -------------------------------------------------------
+@dataclass(frozen=True)
+class Measurement:
+    """What the robot reports at one servo step. Joint vectors are (12,), legs FL, FR, HL, HR, each
+    (ABAD, HIP, KNEE), in the URDF's sign conventions.
+
+    Attributes:
+        t_s: time of the sample on the controller's clock [s].
+        q: joint angles [rad].
+        dq: joint rates [rad/s].
+        imu_quaternion_wxyz: (4,) IMU orientation, body to world (w, x, y, z); None without an IMU.
+        imu_gyro_body: (3,) angular rate in {B} [rad/s]; None without an IMU.
+        imu_specific_force_body: (3,) accelerometer reading R^T (a - g) in {B} [m/s^2]; None without
+            an IMU.
+        tau: measured or estimated joint torques over the last step [N m] (motor current times the
+            torque constant on hardware); None: the stack takes the torques it commanded.
+        ground_truth: the base state in {S} from the simulator (CoM position [m] and velocity [m/s],
+            R_world_from_body, body angular velocity [rad/s]); None on hardware.
+    """
+
+    t_s: float
+    q: np.ndarray
+    dq: np.ndarray
+    imu_quaternion_wxyz: np.ndarray | None = None
+    imu_gyro_body: np.ndarray | None = None
+    imu_specific_force_body: np.ndarray | None = None
+    tau: np.ndarray | None = None
+    ground_truth: BodyState | None = None
+
+    def validate(self) -> Measurement:
+        """Check shapes and finiteness (for measurements from outside, e.g. a wire decoder).
+
+        Raises:
+            ShapeError: a field has the wrong shape or a non-finite entry.
+        """
+        from rfmpc.errors import ShapeError
+
+        shapes = {"q": (N_JOINTS,), "dq": (N_JOINTS,), "imu_quaternion_wxyz": (4,), "imu_gyro_body": (3,),
+                  "imu_specific_force_body": (3,), "tau": (N_JOINTS,)}  # fmt: skip
+        if not math.isfinite(self.t_s):
+            raise ShapeError(f"Measurement.t_s must be finite, got {self.t_s!r}")
+        for name, shape in shapes.items():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            array = np.asarray(value, dtype=float)
+            if array.shape != shape or not np.isfinite(array).all():
+                raise ShapeError(f"Measurement.{name} must be {shape} finite numbers, got {value!r}")
+        if self.ground_truth is not None and not self.ground_truth.is_finite():
+            raise ShapeError("Measurement.ground_truth must be finite")
+        return self
+
+
+@dataclass(frozen=True)
+class JointCommand:
+    """Per joint (12,) what a motor driver takes: it applies
+    tau = tau_ff + kp (q_des - q) + kd (dq_des - dq) with its own encoder readings q, dq.
+
+    Attributes:
+        q_des: desired angles [rad].
+        dq_des: desired rates [rad/s].
+        kp: position gains [N m/rad].
+        kd: rate gains [N m s/rad].
+        tau_ff: feed-forward torques [N m].
+    """
+
+    q_des: np.ndarray
+    dq_des: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    tau_ff: np.ndarray
+
+    def torques(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """(12,) the driver's torque law at joint angles and rates q, dq (12,) [N m]."""
+        if self.kp is _ZERO_GAINS and self.kd is _ZERO_GAINS:  # pure torque command
+            return self.tau_ff
+        return self.tau_ff + self.kp * (self.q_des - q) + self.kd * (self.dq_des - dq)
+
+    @staticmethod
+    def torque(tau: np.ndarray, q: np.ndarray, dq: np.ndarray) -> JointCommand:
+        """A pure torque command (kp = kd = 0) holding at the measured q, dq (12,)."""
+        return JointCommand(q, dq, _ZERO_GAINS, _ZERO_GAINS, tau)
+
+    @staticmethod
+    def damping(kd: float) -> JointCommand:
+        """Zero torque plus joint damping ``kd`` [N m s/rad] toward rest: the safe command."""
+        zeros = np.zeros(N_JOINTS)
+        return JointCommand(zeros, zeros, zeros, np.full(N_JOINTS, float(kd)), zeros)
+
+
+# --- configuration -------------------------------------------------------------------------------
+class StateSource(StrEnum):
+    """What the controller takes as the base state."""
+
+    ESTIMATOR = "estimator"
+    """The complementary filter of eq. 51 on the IMU and the leg kinematics (the robot's)."""
+    GROUND_TRUTH = "ground_truth"
+    """``Measurement.ground_truth`` (simulation only)."""
+
+
+class ContactDetection(StrEnum):
+    """How the stack knows which feet are on the ground."""
+
+    OBSERVER = "observer"
+    """Touchdowns from the knee momentum observer (eq. 52), the schedule as fallback."""
+    SCHEDULE = "schedule"
+    """The time-based gait schedule alone."""
+
+
+@dataclass(frozen=True)
+class RampSpec:
+    """A planar velocity command reached by a constant-acceleration ramp from rest (trot and other
+    periodic gaits): vx, vy [m/s] in the heading frame, yaw rate [rad/s], ramp [m/s^2]."""
+
+    vx_mps: float = 0.5
+    vy_mps: float = 0.0
+    yaw_rate_radps: float = 0.0
+    accel_mps2: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check_finite(self, ("vx_mps", "vy_mps", "yaw_rate_radps"))
+        if not self.accel_mps2 > 0.0:
+            raise ConfigError(f"RampSpec.accel_mps2 must be > 0, got {self.accel_mps2!r}")
+
+    @property
+    def command(self) -> PlanarCommand:
+        """The planar command."""
+        return PlanarCommand(self.vx_mps, self.vy_mps, self.yaw_rate_radps)
+
+
+@dataclass(frozen=True)
+class BoundSpec(RampSpec):
+    """The impulse-scaled Bezier bound (:class:`rfmpc.reference_sources.BoundingReference`) on a
+    velocity ramp; ``startup_periods`` gait periods fade it in from the stand (0: the full cycle
+    from the start, as in the paper's study)."""
+
+    vx_mps: float = 1.0
+    accel_mps2: float = 1.0
+    startup_periods: float = 1.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (math.isfinite(self.startup_periods) and self.startup_periods >= 0.0):
+            raise ConfigError(f"BoundSpec.startup_periods must be >= 0, got {self.startup_periods!r}")
+
+
+@dataclass(frozen=True)
+class PoseSpec:
+    """A held body pose: CoM ``height_offset_m`` [m] above the nominal height over ground at
+    ``ground_height_m`` [m], pitch then yaw [rad] (R = R_z(yaw) R_y(pitch))."""
+
+    height_offset_m: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+    ground_height_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_finite(self, ("height_offset_m", "pitch_rad", "yaw_rad", "ground_height_m"))
+
+    @property
+    def R_world_from_body(self) -> np.ndarray:
+        """(3, 3) the commanded orientation."""
+        return rot_z(self.yaw_rad) @ rot_y(self.pitch_rad)
+
+    def p_com_world(self, robot: RobotParams) -> np.ndarray:
+        """(3,) the commanded CoM position [m]."""
+        return np.array([0.0, 0.0, self.ground_height_m + robot.nominal_height_m + self.height_offset_m])
+
+
+ReferenceSpec = RampSpec | BoundSpec | PoseSpec
+
+
+def _check_finite(spec, names: tuple[str, ...]) -> None:
+    for name in names:
+        value = getattr(spec, name)
+        if not isinstance(value, int | float) or not math.isfinite(value):
+            raise ConfigError(f"{type(spec).__name__}.{name} must be a finite number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """The complementary filter of eq. 51 (:class:`rfmpc.estimation.ComplementaryFilter`).
+
+    Attributes:
+        velocity_gain: K_v [1/s].
+        position_gain: K_p [1/s].
+        ground_height_m: height of flat ground [m] (touchdown points are put on it); None trusts
+            the kinematics alone (moving or uneven ground).
+    """
+
+    velocity_gain: float = 10.0
+    position_gain: float = 5.0
+    ground_height_m: float | None = 0.0
+
+
+@dataclass(frozen=True)
+class ObserverSettings:
+    """The knee momentum observer (eq. 52) and the event-based gait around it.
+
+    Defaults measured on the PyBullet trot (every touchdown seen by the observer).
+
+    Attributes:
+        gain_per_s: K_I, the observer bandwidth [1/s].
+        threshold_Nm: residual that declares contact [N m].
+        earliest_progress: fraction of the scheduled swing before which contact is not accepted.
+        late_timeout_s: longest wait for a late touchdown before the schedule decides [s].
+        late_depth_m: how far below the foothold a late foot is sent [m].
+    """
+
+    gain_per_s: float = 100.0
+    threshold_Nm: float = 0.3
+    earliest_progress: float = 0.6
+    late_timeout_s: float = 0.05
+    late_depth_m: float = 0.04
+
+
+@dataclass(frozen=True)
+class StackConfig:
+    """Everything :meth:`LocomotionStack.from_config` builds a stack from. Variants by
+    ``dataclasses.replace``; :func:`preset` gives one per motion.
+
+    Attributes:
+        robot: body and leg geometry, mass and inertia of the MPC's model.
+        mpc: the MPC problem (Table II column); its ``rate_hz`` is the MPC rate.
+        gait: gait timing and phase offsets.
+        reference: what the MPC tracks (:class:`RampSpec`, :class:`BoundSpec` or :class:`PoseSpec`).
+        foothold_gain: k of eq. 50.
+        swing_height_m: apex of the swing-foot arc [m].
+        touchdown_depth_m: how far below the foothold the swing curve ends [m].
+        swing_gains: eqs. 48-49 gains of the swing servo.
+        actuators: joint torque limits.
+        leg_mass: leg links for the eq. 47 feed-forward and the observer's knee inertia; None for
+            a feedback-only swing servo (then contact detection must be the schedule).
+        footholds_in_mpc: give the MPC each landing leg's planned foothold as its lever arm.
+        state_source: estimator (the robot's) or ground truth (simulation).
+        contact_detection: observer or schedule.
+        estimator, observer: their settings.
+        servo_dt_s: servo step, the period of :meth:`LocomotionStack.step` [s]; the MPC period
+            must be an integer multiple of it.
+        qp_solver: the MPC's QP solver (:func:`rfmpc.solvers.make_solver`); quadprog is exact and
+            bit-reproducible.
+        damping_kd: joint damping of the safe command sent when a measurement or the computed
+            torques are not finite [N m s/rad].
+    """
+
+    robot: RobotParams = PANTHER
+    mpc: MPCConfig = EXP_TROT_WALK
+    gait: GaitParams = WALKING_TROT
+    reference: ReferenceSpec = field(default_factory=RampSpec)
+    foothold_gain: float = 0.4
+    swing_height_m: float = 0.06
+    touchdown_depth_m: float = 0.002
+    swing_gains: SwingGains = field(default_factory=SwingGains)
+    actuators: ActuatorParams = field(default_factory=ActuatorParams)
+    leg_mass: LegMassModel | None = field(default_factory=LegMassModel)
+    footholds_in_mpc: bool = True
+    state_source: StateSource = StateSource.ESTIMATOR
+    contact_detection: ContactDetection = ContactDetection.OBSERVER
+    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    observer: ObserverSettings = field(default_factory=ObserverSettings)
+    servo_dt_s: float = 0.001
+    qp_solver: str = "quadprog"
+    damping_kd: float = 0.5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "state_source", _enum(StateSource, self.state_source, "state_source"))
+        object.__setattr__(
+            self, "contact_detection", _enum(ContactDetection, self.contact_detection, "contact_detection")
+        )
+        if not isinstance(self.reference, RampSpec | PoseSpec):
+            raise ConfigError(
+                f"StackConfig.reference must be a RampSpec, BoundSpec or PoseSpec, got {self.reference!r}"
+            )
+        if not (math.isfinite(self.foothold_gain) and self.foothold_gain >= 0.0):
+            raise ConfigError(f"StackConfig.foothold_gain must be >= 0, got {self.foothold_gain!r}")
+        if not (math.isfinite(self.damping_kd) and self.damping_kd >= 0.0):
+            raise ConfigError(f"StackConfig.damping_kd must be >= 0, got {self.damping_kd!r}")
+        if self.contact_detection is ContactDetection.OBSERVER and self.leg_mass is None:
+            raise ConfigError("contact_detection 'observer' needs leg_mass (the knee inertia of eq. 52)")
+        self.timing(1.0 / self.mpc.rate_hz)  # the MPC period is a multiple of the servo step
+        make_solver(self.qp_solver)  # an unknown solver name fails here
+
+    def timing(self, decision_dt_s: float) -> LoopTiming:
+        """Servo step, MPC period and a policy's decision period, checked together."""
+        return LoopTiming(self.servo_dt_s, 1.0 / self.mpc.rate_hz, decision_dt_s)
+
+
+def _enum(kind, value, name: str):
+    try:
+        return kind(value)
+    except ValueError:
+        choices = [member.value for member in kind]
+        raise ConfigError(f"StackConfig.{name} must be one of {choices}, got {value!r}") from None
+
+
+BOUND_TIMING = GaitParams("bound", stance_s=0.1, swing_s=0.16, offsets=(0.0, 0.0, 0.5, 0.5))
+"""Table II Sim. Bound timing (front pair, then hind pair, flights of 30 ms)."""
+RUNNING_TROT_MPC = replace(EXP_TROT_RUN, dt_pred_s=0.03)
+"""Table II Exp. TrotRun with the authors' code's T_pred of 0.03 s: with Table II's 0.05 s the
+body leans nose-up by 0.2 rad (PyBullet and the SRB plant, measured)."""
+MOTIONS = ("pose", "balance", "walking_trot", "running_trot", "bound")
+GAIN_SETS = ("exp", "sim")
+
+_SRB_PLANT = {
+    "leg_mass": None,
+    "footholds_in_mpc": False,
+    "foothold_gain": 0.5,
+    "state_source": StateSource.GROUND_TRUTH,
+    "contact_detection": ContactDetection.SCHEDULE,
+}
+"""What the "sim" presets change besides the gains: the paper's SRB plant has no legs, IMU or
+joints (the MPC's forces act directly), and the paper's k = 0.5 of eq. 50."""
+
+
+def preset(motion: str, gains: str = "exp", **overrides) -> StackConfig:
+    """The stack for ``motion`` (one of :data:`MOTIONS`) with the Table II column ``gains``.
+
+    ``"exp"``: the jointed robot (the multibody simulation and hardware): the experiment gains,
+    estimator and observer, leg-inertia feed-forward, the landing legs' footholds in the MPC and
+    k = 0.4 of eq. 50 (with feet that land where they are sent, the authors' 0.8 pitched the trot
+    to 0.055 rad, 0.5 to 0.0096 rad and 0.4 to 0.0087 rad in PyBullet, measured). ``"sim"``: the
+    paper's single-rigid-body plant with the simulation gains. The bound uses the Sim. Bound gains
+    in both (the Exp. Bound gains as published fall in PyBullet); the running trot has only the
+    Exp. column. ``overrides`` are :class:`StackConfig` fields.
+
+    Raises:
+        ConfigError: unknown motion or gain set, or an invalid override.
+    """
+    if motion not in MOTIONS or gains not in GAIN_SETS:
+        raise ConfigError(
+            f"preset needs a motion in {MOTIONS} and gains in {GAIN_SETS}, got {motion!r}, {gains!r}"
+        )
+    exp = gains == "exp"
+    if motion in ("pose", "balance"):
+        fields = {"mpc": EXP_POSE if exp else SIM_POSE, "gait": STAND, "reference": PoseSpec()}
+        if motion == "balance":  # the board moves: the kinematics alone give the height
+            fields["estimator"] = EstimatorSettings(ground_height_m=None)
+    elif motion == "walking_trot":
+        fields = {
+            "mpc": EXP_TROT_WALK if exp else SIM_TROT_WALK,
+            "gait": WALKING_TROT,
+            "reference": RampSpec(),
+        }
+    elif motion == "running_trot":
+        fields = {
+            "mpc": RUNNING_TROT_MPC,
+            "gait": RUNNING_TROT,
+            "reference": RampSpec(),
+            "foothold_gain": 0.2,
+        }
+    else:
+        fields = {"mpc": SIM_BOUND, "gait": BOUND_TIMING, "reference": BoundSpec()}
+    if not exp:
+        fields = {**_SRB_PLANT, **fields}
+    try:
+        return StackConfig(**{**fields, **overrides})
+    except TypeError as error:
+        raise ConfigError(f"preset: {error}") from None
+
+
+# --- the policy's inputs -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class StackInputs:
+    """What a high-level policy sets, through :meth:`LocomotionStack.set_inputs`.
+
+    Attributes:
+        stance_s, swing_s: gait stance and swing durations [s]; None keeps the configured gait's.
+        phase_shift: (4,) per-leg phase shift, fraction of the period, applied once at the call.
+        foothold_offsets_world: (4, 3) added to the eq. 50 footholds [m], {S}.
+        command_offset: (vx [m/s], vy [m/s], yaw rate [rad/s]) added to the configured velocity
+            command (velocity references only).
+        height_offset_m: body-reference height offset [m].
+        pitch_offset_rad: body-reference pitch offset about the body y-axis [rad].
+    """
+
+    stance_s: float | None = None
+    swing_s: float | None = None
+    phase_shift: tuple[float, float, float, float] | np.ndarray = (0.0, 0.0, 0.0, 0.0)
+    foothold_offsets_world: np.ndarray | None = None
+    command_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    height_offset_m: float = 0.0
+    pitch_offset_rad: float = 0.0
+
+
+# --- the stack -----------------------------------------------------------------------------------
+class LocomotionStack:
+    """Estimator, contact detection, gait, reference, RF-MPC and leg control (paper Fig. 8).
+
+    Build it with :meth:`from_config`, start every run with :meth:`reset`, then call :meth:`step`
+    every servo step (``config.servo_dt_s``). Nothing in :meth:`step` raises: a measurement or a
+    computed torque that is not finite gives the damping command (:meth:`JointCommand.damping`),
+    and a failed QP keeps the MPC's documented fallback (:class:`rfmpc.mpc.MPCResult`).
+    """
+
+    def __init__(self, config: StackConfig) -> None:
+        self.config = config
+        self._legs = None if config.leg_mass is None else tuple(
+            leg_inertia(leg, config.robot, config.leg_mass) for leg in range(4)
+        )  # fmt: skip
+        self._safe = JointCommand.damping(config.damping_kd)
+        self._estimating = config.state_source is StateSource.ESTIMATOR
+        self.reset()
+
+    @classmethod
+    def from_config(cls, config: StackConfig) -> LocomotionStack:
+        """The stack of ``config``, at rest (call :meth:`reset` with the first measurement)."""
+        return cls(config)
+
+    # --- run -------------------------------------------------------------------------------------
+    def reset(self, measurement: Measurement | None = None) -> None:
+        """Start over at ``measurement.t_s`` (0 without one): a fresh gait, reference, MPC (its
+        solver warm start dropped), observer and estimator.
+
+        The estimator starts from ``measurement.ground_truth`` if given, else at rest with the body
+        level at the IMU's orientation and its CoM over the feet at the height the leg kinematics
+        give (feet on the estimator's ground).
+        """
+        config = self.config
+        t0 = 0.0 if measurement is None else float(measurement.t_s)
+        self._gait = GaitSchedule(config.gait, t0)
+        self._timing = (config.gait.stance_s, config.gait.swing_s)
+        self._ramp, base = self._reference_source(t0)
+        self._reference = BodyOffsetReference(base)
+        plan = self._gait
+        if config.contact_detection is ContactDetection.OBSERVER and not config.gait.always_stance:
+            obs = config.observer
+            observer = KneeMomentumObserver(config.leg_mass.knee_inertia(config.robot), obs.gain_per_s,
+                                            config.servo_dt_s)  # fmt: skip
+            plan = EventBasedGait(self._gait, observer, obs.threshold_Nm, obs.earliest_progress,
+                                  obs.late_timeout_s, obs.late_depth_m)  # fmt: skip
+        self.controller = LocomotionController(
+            RFMPC(config.mpc, config.robot, solver=config.qp_solver), plan, self._reference, config.robot,
+            config.foothold_gain, config.swing_height_m, config.actuators, config.swing_gains, self._legs,
+            config.touchdown_depth_m, config.footholds_in_mpc,
+        )  # fmt: skip
+        est = config.estimator
+        self._estimator = ComplementaryFilter(
+            config.robot, config.servo_dt_s, est.velocity_gain, est.position_gain, est.ground_height_m
+        )
+        self.body: BodyState | None = None
+        """The base state the controller saw at the latest step (estimate or ground truth)."""
+        if measurement is not None:
+            self.body = measurement.ground_truth or self._initial_state(measurement)
+            body = self.body
+            self._estimator.reset(body.p_com_world, body.v_com_world, body.R_world_from_body, measurement.q)
+
+    def _initial_state(self, m: Measurement) -> BodyState:
+        """At rest, oriented as the IMU says, the CoM above the mean foot at the kinematics' height."""
+        rotation = rotation_from_quaternion(m.imu_quaternion_wxyz)
+        feet = feet_position_body(m.q, self.config.robot) @ rotation.T
+        ground = self.config.estimator.ground_height_m or 0.0
+        p = np.array([0.0, 0.0, ground + self.config.robot.foot_radius_m - feet[:, 2].mean()])
+        return BodyState(p, np.zeros(3), rotation, np.zeros(3))
+
+    def _reference_source(self, t0: float):
+        """(velocity ramp or None, the reference source) of ``config.reference``."""
+        config, spec = self.config, self.config.reference
+        if isinstance(spec, BoundSpec):
+            timing = config.gait
+            plan = BoundingPlan.from_timing(timing.stance_s, timing.swing_s, config.robot)
+            source = BoundingReference(plan, config.robot, spec.command, spec.accel_mps2, t0,
+                                       spec.startup_periods * timing.period_s)  # fmt: skip
+            return source.ramp, source
+        if isinstance(spec, RampSpec):
+            ramp = VelocityRampReference(config.robot, spec.command, t0_s=t0, accel_mps2=spec.accel_mps2)
+            return ramp, RampReference(ramp)
+        return None, PoseReference(spec.p_com_world(config.robot), spec.R_world_from_body, config.robot)
+
+    def step(self, measurement: Measurement) -> JointCommand:
+        """One servo step: estimation, contact detection, the MPC when due, leg control.
+
+        Returns the joint command for the robot at ``measurement.t_s``: the stance torques of the
+        MPC forces (-J^T R^T u) and the swing servo's (eqs. 47-49) as feed-forward torques (kp = kd
+        = 0), or the damping command if the measurement or the result is not finite.
+        """
+        m = measurement
+        if not self._finite(m):
+            return self._safe
+        t = m.t_s
+        if self._estimating:
+            imu = ImuReading(rotation_from_quaternion(m.imu_quaternion_wxyz), m.imu_gyro_body,
+                             m.imu_specific_force_body)  # fmt: skip
+            body = self._estimator.update(imu, m.q, m.dq, self.controller.in_stance(t))
+        else:
+            body = m.ground_truth
+        self.body = body
+        torques = self.controller.joint_torques(t, body, m.q, m.dq, m.tau)
+        if not math.isfinite(float(torques.sum())):
+            return self._safe
+        return JointCommand.torque(torques, m.q, m.dq)
+
+    def _finite(self, m: Measurement) -> bool:
+        """Whether everything :meth:`step` reads from ``m`` is present and finite."""
+        total = float(m.q.sum()) + float(m.dq.sum()) + m.t_s
+        if m.tau is not None:
+            total += float(m.tau.sum())
+        if self._estimating:
+            if m.imu_quaternion_wxyz is None or m.imu_gyro_body is None or m.imu_specific_force_body is None:
+                return False
+            total += float(np.sum(m.imu_quaternion_wxyz) + np.sum(m.imu_gyro_body))
+            total += float(np.sum(m.imu_specific_force_body))
+        elif m.ground_truth is None or not m.ground_truth.is_finite():
+            return False
+        return math.isfinite(total)
+
+    def update(self, t_s: float, body: BodyState, p_feet_world: np.ndarray) -> LocomotionCommand:
+        """One MPC tick for a plant that takes forces, not joint torques (the SRB plant): the body
+        state and the feet (4, 3) in {S} in; forces and swing-foot targets out."""
+        self.body = body
+        return self.controller.update(t_s, body, p_feet_world)
+
+    def in_stance(self, t_s) -> np.ndarray:
+        """(4,) bool (or (n, 4) for n times): the legs in stance at ``t_s``."""
+        return self.controller.in_stance(t_s)
+
+    # --- the policy's inputs -----------------------------------------------------------------------
+    def set_inputs(self, inputs: StackInputs, t_s: float) -> None:
+        """Apply a policy's inputs from ``t_s`` [s] on (see :class:`StackInputs`).
+
+        Gait timing and phase shifts wait for the end of the gait's start-up stance (every leg
+        lifted off once): before that the waiting legs have no phase a retiming could keep; always-
+        stance gaits ignore them. A command offset on a pose reference is ignored.
+
+        Raises:
+            ConfigError: a duration that is not positive and finite.
+        """
+        base = self.config.gait
+        if not base.always_stance and t_s >= self._gait.startup_end_s:
+            timing = (
+                base.stance_s if inputs.stance_s is None else float(inputs.stance_s),
+                base.swing_s if inputs.swing_s is None else float(inputs.swing_s),
+            )
+            shift = np.asarray(inputs.phase_shift, dtype=float)
+            shifted = bool(shift.any())
+            if timing != self._timing or shifted:
+                params = GaitParams(base.name, timing[0], timing[1], base.offsets)
+                self._gait = self._gait.retimed(params, t_s, shift if shifted else None)
+                if isinstance(self.controller.gait, EventBasedGait):
+                    self.controller.gait.schedule = self._gait
+                else:
+                    self.controller.gait = self._gait
+                self._timing = timing
+        offsets = inputs.foothold_offsets_world
+        self.controller.foothold_offsets_world = np.zeros((4, 3)) if offsets is None else offsets
+        if self._ramp is not None:
+            spec = self.config.reference
+            dvx, dvy, dyaw = inputs.command_offset
+            self._ramp.command = PlanarCommand(
+                spec.vx_mps + dvx, spec.vy_mps + dvy, spec.yaw_rate_radps + dyaw
+            )
+        self._reference.height_m = float(inputs.height_offset_m)
+        self._reference.pitch_rad = float(inputs.pitch_offset_rad)
+
+    # --- what callers read -------------------------------------------------------------------------
+    @property
+    def gait(self) -> GaitSchedule:
+        """The current (possibly retimed) gait schedule."""
+        return self._gait
+
+    @property
+    def last_command(self) -> LocomotionCommand | None:
+        """The latest MPC tick's command (None before the first)."""
+        return self.controller.last_command
+
+    @property
+    def reference_now(self) -> HorizonReference | None:
+        """The horizon reference of the latest MPC tick (index 0: then)."""
+        command = self.controller.last_command
+        return None if command is None else command.reference
