@@ -11,8 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rfmpc.robot import GRAVITY_MPS2
 from rfmpc.so3 import quaternion_from_rotation_vector, quaternion_multiply
-from rfmpc.srb import GRAVITY_WORLD, BodyState
+from rfmpc.srb import BodyState
 
 NOISE_BLOCK = 250
 """IMU readings whose white noise is drawn at once."""
@@ -41,6 +42,7 @@ class SimulatedImu:
         self.rng = rng
         self.gyro_bias = rng.uniform(-1.0, 1.0, 3) * self.noise.gyro_bias
         self.accel_bias = rng.uniform(-1.0, 1.0, 3) * self.noise.accel_bias
+        self._gyro_bias, self._accel_bias = self.gyro_bias.tolist(), self.accel_bias.tolist()
         n = self.noise
         self._scale = np.repeat([n.attitude_noise, n.gyro_noise, n.accel_noise], 3)
         self._block = np.empty((0, 9))
@@ -59,12 +61,22 @@ class SimulatedImu:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A reading for the true state, its orientation quaternion (w, x, y, z) and the true CoM
         acceleration (3,) in {S} [m/s^2]: (quaternion (4,) with the attitude error applied in {B},
-        gyro (3,) in {B} [rad/s], specific force (3,) in {B} [m/s^2])."""
-        white = self._white_noise()
-        quaternion = np.array(
-            quaternion_multiply(quaternion_wxyz, quaternion_from_rotation_vector(white[0:3]))
+        gyro (3,) in {B} [rad/s], specific force R^T (a - g) (3,) in {B} [m/s^2]).
+
+        On Python floats (it runs every physics step, on 3-vectors).
+        """
+        white = self._white_noise().tolist()
+        quaternion = quaternion_multiply(quaternion_wxyz, quaternion_from_rotation_vector(white[0:3]))
+        wx, wy, wz = body.omega_body.tolist()
+        bx, by, bz = self._gyro_bias
+        gyro = (wx + bx + white[3], wy + by + white[4], wz + bz + white[5])
+        ax, ay, az = acceleration_world.tolist()
+        az += GRAVITY_MPS2  # a - g, g = (0, 0, -9.81)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = body.R_world_from_body.tolist()
+        fx, fy, fz = self._accel_bias
+        accel = (
+            r00 * ax + r10 * ay + r20 * az + fx + white[6],
+            r01 * ax + r11 * ay + r21 * az + fy + white[7],
+            r02 * ax + r12 * ay + r22 * az + fz + white[8],
         )
-        gyro = body.omega_body + self.gyro_bias + white[3:6]
-        specific_force = body.R_world_from_body.T @ (acceleration_world - GRAVITY_WORLD)
-        accel = specific_force + self.accel_bias + white[6:9]
-        return quaternion, gyro, accel
+        return np.array(quaternion), np.array(gyro), np.array(accel)

@@ -40,12 +40,12 @@ def run_servo_loop(
     acts at the body's CoM (its force only).
     """
     results = []
-    step = backend.step
+    step, controller = backend.step, stack.controller
     for _ in range(steps):
-        before = stack.last_command
+        before = controller.last_command
         command = stack.step(measurement)
-        if stack.last_command is not before:
-            results.append(stack.last_command.mpc)
+        if controller.last_command is not before:
+            results.append(controller.last_command.mpc)
         wrench = None if disturbance is None else disturbance(measurement.t_s)
         measurement = step(command, None if wrench is None else wrench.force_world)
     return measurement, results

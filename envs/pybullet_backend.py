@@ -2,13 +2,17 @@
 :class:`rfmpc.stack.Measurement` out, one physics step at a time.
 
 What the robot would measure is simulated here: a noisy, biased IMU (:class:`envs.imu.SimulatedImu`)
-and the joint encoders; the applied torques stand in for the motors' torque estimates; the
-simulator's base state comes along as ground truth (for reward, termination and ground-truth
+and the joint encoders (no torque sensing: the stack's observer uses the torques it commanded,
+which the simulated drivers apply exactly within their limit); the simulator's base state comes
+along as ground truth (for reward, termination and ground-truth
 control). The joints behave like the motor drivers: the command's PD law plus feed-forward on the
-latest joint state, saturated at the actuator limit.
+latest joint state, saturated at the actuator limit (a command with a non-finite torque gives zero
+torque).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -66,7 +70,6 @@ class PyBulletBackend:
         IMU (biases drawn from ``rng``). Returns the first measurement (t = 0)."""
         self._steps = 0
         self._state = self.sim.reset(height_m=height_m, ground_z_m=self.world.ground_height_m)
-        self._tau = np.zeros(12)
         self._imu = SimulatedImu(rng, self.imu_noise) if self.imu else None
         return self._measurement(np.zeros(3))
 
@@ -89,21 +92,27 @@ class PyBulletBackend:
         """Apply ``command`` (and a (3,) force [N] at the base CoM, if given) for one physics step."""
         before = self._state
         limit = self._limit
-        tau = np.minimum(np.maximum(command.torques(before.q, before.dq), -limit), limit)
+        tau = command.torques(before.q, before.dq).tolist()
+        if not math.isfinite(sum(tau)):  # the drivers refuse it: zero torque
+            tau = [0.0] * len(tau)
+        elif max(tau) > limit or min(tau) < -limit:  # the drivers saturate
+            tau = [min(max(x, -limit), limit) for x in tau]
         if self.platform is not None:
             self.platform.drive(self.t_s)
         self.sim.step(tau, external_force_world)
         self._steps += 1
-        self._state = self.sim.measure(contacts=False)
-        self._tau = tau
-        return self._measurement((self._state.body.v_com_world - before.body.v_com_world) / self.physics_dt_s)
+        self._state = state = self.sim.measure(contacts=False)
+        if self._imu is None:
+            return Measurement(self.t_s, state.q, state.dq, ground_truth=state.body)
+        return self._measurement((state.body.v_com_world - before.body.v_com_world) / self.physics_dt_s)
 
     def _measurement(self, acceleration_world: np.ndarray) -> Measurement:
+        """The measurement of the current state, the IMU seeing ``acceleration_world`` (3,) [m/s^2]."""
         state = self._state
         if self._imu is None:
-            return Measurement(self.t_s, state.q, state.dq, tau=self._tau, ground_truth=state.body)
+            return Measurement(self.t_s, state.q, state.dq, ground_truth=state.body)
         quaternion, gyro, accel = self._imu.read(state.body, state.quaternion_wxyz, acceleration_world)
-        return Measurement(self.t_s, state.q, state.dq, quaternion, gyro, accel, self._tau, state.body)
+        return Measurement(self.t_s, state.q, state.dq, quaternion, gyro, accel, None, state.body)
 
     def camera_image(self, target_world: np.ndarray) -> np.ndarray:
         """(240, 320, 3) uint8 frame of the scene (TinyRenderer)."""

@@ -238,12 +238,13 @@ class PyBulletPanther:
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
 
     def step(self, torques: np.ndarray, external_force_world: np.ndarray | None = None) -> None:
-        """Apply (12,) joint torques [N m], and a (3,) force [N] at the base CoM if given, for one step."""
+        """Apply (12,) joint torques [N m] (an array, or a list of floats), and a (3,) force [N] at the base
+        CoM if given, for one step."""
         self._joint_motors(
             self.body_id,
             self.joint_ids,
             pybullet.TORQUE_CONTROL,
-            forces=np.asarray(torques, dtype=float).tolist(),
+            forces=torques if isinstance(torques, list) else np.asarray(torques, dtype=float).tolist(),
         )
         if external_force_world is not None:
             position = self.client.getBasePositionAndOrientation(self.body_id)[0]

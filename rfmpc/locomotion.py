@@ -138,19 +138,26 @@ class LocomotionController:
         self._footholds = self._feet.copy()
         self._was_stance = np.ones(4, dtype=bool)
         self._next_mpc_s = -np.inf
-        self._command: LocomotionCommand | None = None
+        self.last_command: LocomotionCommand | None = None
+        """The command of the latest MPC tick (None before the first)."""
         self._last_torques: np.ndarray | None = None
 
     def in_stance(self, t_s: float) -> np.ndarray:
         """(4,) bool: which legs the schedule has in stance at ``t_s``."""
         return self.gait.in_stance(t_s)
 
-    def _observe_feet(self, stance: np.ndarray, p_feet_world: np.ndarray) -> None:
-        """Record the measured feet (4, 3) and the lift-off points of legs that just left stance."""
+    def _observe_feet(self, stance: np.ndarray, p_feet_world: np.ndarray, own: bool = False) -> None:
+        """Record the measured feet (4, 3) and the lift-off points of legs that just left stance.
+
+        ``own``: the arrays are the caller's to give away (fresh, never written again), so they are
+        kept without a copy (the servo step's feet from the kinematics); a plant's own feet array
+        is copied.
+        """
         lifted = self._was_stance & ~stance
-        self._liftoff[lifted] = p_feet_world[lifted]
-        self._was_stance = stance.copy()
-        self._feet = p_feet_world.copy()
+        if lifted.any():
+            self._liftoff[lifted] = p_feet_world[lifted]
+        self._was_stance = stance if own else stance.copy()
+        self._feet = p_feet_world if own else p_feet_world.copy()
 
     def _phase_rate(self, t_s: float, progress: np.ndarray) -> np.ndarray:
         """(4,) ds/dt of the swing phase [1/s]: 1 / T_sw in swing, 0 in stance and on late legs.
@@ -232,13 +239,8 @@ class LocomotionController:
         if self.footholds_in_mpc:
             feet = np.where(contact[0][:, None], p_feet_world, self._footholds)
         result = self.mpc.update(state, feet, reference)
-        self._command = LocomotionCommand(result, self._swing_targets(t_s, progress, rate)[0], reference)
-        return self._command
-
-    @property
-    def last_command(self) -> LocomotionCommand | None:
-        """The command of the latest MPC tick (None before the first)."""
-        return self._command
+        self.last_command = LocomotionCommand(result, self._swing_targets(t_s, progress, rate)[0], reference)
+        return self.last_command
 
     def joint_torques(
         self, t_s: float, body: BodyState, q: np.ndarray, dq: np.ndarray, tau: np.ndarray | None = None
@@ -259,7 +261,7 @@ class LocomotionController:
             observe(t_s, dq[KNEE_JOINTS], tau[KNEE_JOINTS])
         feet = feet_world(body.p_com_world, body.R_world_from_body, q, self.robot)
         stance = self.gait.in_stance(t_s)
-        self._observe_feet(stance, feet)
+        self._observe_feet(stance, feet, own=True)
         if t_s >= self._next_mpc_s - 1e-9:
             self.update(t_s, body, feet)
             period = 1.0 / self.mpc.config.rate_hz
@@ -268,7 +270,7 @@ class LocomotionController:
         position[:, 2] += self.robot.foot_radius_m  # the servo tracks the foot sphere centre
         self._last_torques = leg_torques(
             q, dq, body.R_world_from_body, body.omega_body, body.v_com_world, stance,
-            self._command.mpc.forces_world, position, body.p_com_world, self.robot, self.actuators,
+            self.last_command.mpc.forces_world, position, body.p_com_world, self.robot, self.actuators,
             self.swing_gains, velocity, acceleration, self.leg_inertia,
         )  # fmt: skip
         return self._last_torques

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
+from typing import NamedTuple
 
 import numpy as np
 
@@ -60,9 +61,9 @@ _ZERO_GAINS.flags.writeable = False
 
 
 # --- what goes in and out every servo step -------------------------------------------------------
-@dataclass(frozen=True)
-class Measurement:
-    """What the robot reports at one servo step. Joint vectors are (12,), legs FL, FR, HL, HR, each
+class Measurement(NamedTuple):
+    """What the robot reports at one servo step (immutable; a named tuple because one is made
+    every servo step). Joint vectors are (12,), legs FL, FR, HL, HR, each
     (ABAD, HIP, KNEE), in the URDF's sign conventions.
 
     Attributes:
@@ -112,10 +113,9 @@ class Measurement:
         return self
 
 
-@dataclass(frozen=True)
-class JointCommand:
-    """Per joint (12,) what a motor driver takes: it applies
-    tau = tau_ff + kp (q_des - q) + kd (dq_des - dq) with its own encoder readings q, dq.
+class JointCommand(NamedTuple):
+    """Per joint (12,) what a motor driver takes (immutable, a named tuple as :class:`Measurement`):
+    it applies tau = tau_ff + kp (q_des - q) + kd (dq_des - dq) with its own encoder readings q, dq.
 
     Attributes:
         q_des: desired angles [rad].
@@ -546,22 +546,27 @@ class LocomotionStack:
             body = m.ground_truth
         self.body = body
         torques = self.controller.joint_torques(t, body, m.q, m.dq, m.tau)
-        if not math.isfinite(float(torques.sum())):
+        if not math.isfinite(sum(torques.tolist())):
             return self._safe
         return JointCommand.torque(torques, m.q, m.dq)
 
     def _finite(self, m: Measurement) -> bool:
-        """Whether everything :meth:`step` reads from ``m`` is present and finite."""
-        total = float(m.q.sum()) + float(m.dq.sum()) + m.t_s
+        """Whether everything :meth:`step` reads from ``m`` is present and finite (by sums of Python
+        floats: numpy's per-call cost would be most of this check's)."""
+        total = sum(m.q.tolist()) + sum(m.dq.tolist()) + m.t_s
         if m.tau is not None:
-            total += float(m.tau.sum())
+            total += sum(m.tau.tolist())
         if self._estimating:
-            if m.imu_quaternion_wxyz is None or m.imu_gyro_body is None or m.imu_specific_force_body is None:
+            quaternion, gyro, force = m.imu_quaternion_wxyz, m.imu_gyro_body, m.imu_specific_force_body
+            if quaternion is None or gyro is None or force is None:
                 return False
-            total += float(np.sum(m.imu_quaternion_wxyz) + np.sum(m.imu_gyro_body))
-            total += float(np.sum(m.imu_specific_force_body))
-        elif m.ground_truth is None or not m.ground_truth.is_finite():
-            return False
+            total += sum(quaternion.tolist()) + sum(gyro.tolist()) + sum(force.tolist())
+        else:
+            body = m.ground_truth
+            if body is None:
+                return False
+            total += sum(body.p_com_world.tolist()) + sum(body.v_com_world.tolist())
+            total += sum(body.omega_body.tolist()) + sum(body.R_world_from_body.ravel().tolist())
         return math.isfinite(total)
 
     def update(self, t_s: float, body: BodyState, p_feet_world: np.ndarray) -> LocomotionCommand:
@@ -617,6 +622,17 @@ class LocomotionStack:
     def gait(self) -> GaitSchedule:
         """The current (possibly retimed) gait schedule."""
         return self._gait
+
+    @property
+    def velocity_command(self) -> PlanarCommand | None:
+        """The velocity command the reference ramps to now (configured plus the policy's offset);
+        None for a pose reference."""
+        return None if self._ramp is None else self._ramp.command
+
+    @property
+    def body_offsets(self) -> tuple[float, float]:
+        """The body-reference offsets now: height [m] and pitch [rad]."""
+        return self._reference.height_m, self._reference.pitch_rad
 
     @property
     def last_command(self) -> LocomotionCommand | None:

@@ -1,0 +1,83 @@
+"""Action parameterisations: named classes, the zero action is the baseline, a 6-d gait-timing one."""
+
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils import env_checker
+
+import envs  # noqa: F401 - registers the ids
+from policies.actions import ACTIONS, GaitFootholdBodyAction, GaitTimingAction, action_parameterization
+from rfmpc.errors import ConfigError
+from rfmpc.gait import WALKING_TROT
+
+
+def rollout(env, actions):
+    obs, _ = env.reset(seed=0)
+    trace = [obs]
+    for action in actions:
+        obs, _, terminated, _, _ = env.step(action)
+        assert not terminated
+        trace.append(obs)
+    return np.array(trace)
+
+
+def test_the_zero_action_of_either_parameterisation_is_the_same_baseline():
+    full = gymnasium.make("Panther/Trot-v0", backend="srb")
+    timing = gymnasium.make("Panther/Trot-v0", backend="srb", action="gait_timing")
+    assert full.action_space.shape == (17,) and timing.action_space.shape == (6,)
+    assert timing.observation_space.shape == (51 + 6,)
+    a = rollout(full, [np.zeros(17, dtype=np.float32)] * 30)
+    b = rollout(timing, [np.zeros(6, dtype=np.float32)] * 30)
+    np.testing.assert_array_equal(a[:, :51], b[:, :51])  # the state part; the last action differs in size
+
+
+def test_the_gait_timing_action_sets_stance_and_swing_durations_after_the_start_up():
+    env = gymnasium.make("Panther/Trot-v0", backend="srb", action="gait_timing")
+    env.reset(seed=0)
+    slower = np.array([1.0, -1.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
+    stack = env.unwrapped.stack
+    for _ in range(25):  # 1 s: the start-up stance ends at 0.525 s
+        _, _, terminated, _, _ = env.step(slower)
+        assert not terminated
+    assert stack.gait.params.stance_s == pytest.approx(1.3 * WALKING_TROT.stance_s)
+    assert stack.gait.params.swing_s == pytest.approx(0.7 * WALKING_TROT.swing_s)
+    assert not stack.controller.foothold_offsets_world.any()  # footholds untouched by this action
+
+
+def test_the_full_action_reaches_every_input():
+    env = gymnasium.make("Panther/Trot-v0", backend="srb")
+    env.reset(seed=0)
+    action = np.zeros(17, dtype=np.float32)
+    action[6:14] = 1.0
+    action[14:17] = (1.0, -1.0, 1.0)
+    env.step(action)
+    stack = env.unwrapped.stack
+    np.testing.assert_allclose(stack.controller.foothold_offsets_world[:, :2], 0.05)
+    assert stack.velocity_command.vx == pytest.approx(0.5 + 0.3)
+    assert stack._reference.height_m == pytest.approx(-0.03) and stack._reference.pitch_rad == pytest.approx(
+        0.15
+    )
+
+
+@pytest.mark.parametrize("backend", ["srb", "pybullet"])
+def test_check_env_passes_with_the_gait_timing_action(backend):
+    env = gymnasium.make("Panther/Trot-v0", backend=backend, action="gait_timing").unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env_checker.check_env(env)
+    env.close()
+
+
+def test_an_unknown_or_malformed_parameterisation_is_refused():
+    assert set(ACTIONS) == {"gait_footholds_body", "gait_timing"}
+    assert isinstance(action_parameterization("gait_timing"), GaitTimingAction)
+    custom = GaitFootholdBodyAction()
+    assert action_parameterization(custom) is custom
+    with pytest.raises(ConfigError, match="one of"):
+        action_parameterization("residual_everything")
+    with pytest.raises(ConfigError, match="size"):
+        action_parameterization(object())
+    with pytest.raises(ValueError, match="one of"):
+        gymnasium.make("Panther/Trot-v0", backend="srb", action="nope")
