@@ -36,7 +36,7 @@ def measure(backend: str, seconds: float, seed: int = 0, repeats: int = 1, **opt
     """Step ``Panther/Trot-v0`` on ``backend`` for ``seconds`` of simulated time with zero actions,
     ``repeats`` times from the same seeded reset, in one env (``options``: more keyword arguments of
     the env); the median run's rates and every run's simulated seconds per wall second."""
-    env = gymnasium.make("Panther/Trot-v0", backend=backend, timing_in_info=False, **options)
+    env = gymnasium.make("Panther/Trot-v0", backend=backend, **options)
     decision_s = env.unwrapped.decision_period_s
     steps = max(1, round(seconds / decision_s))
     action = np.zeros(env.action_space.shape, dtype=np.float32)

@@ -23,6 +23,7 @@ from experiments import report
 from experiments.closed_loop import Rollout, run
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.config import CODE_BOUND, SIM_BOUND, Linearization, MPCConfig
+from rfmpc.foothold import CODE_FOOTHOLD_GAIN
 from rfmpc.gait import GaitParams, GaitSchedule
 from rfmpc.locomotion import LocomotionController
 from rfmpc.mpc import RFMPC
@@ -33,7 +34,6 @@ from rfmpc.so3 import rot_y
 from rfmpc.srb import BodyState
 
 ACCEL_MPS2 = 1.0
-FOOTHOLD_GAIN = 0.8  # the authors' code (notes section 0, item 10)
 SWING_HEIGHT_M = 0.09  # the code's bound swing apex (~0.094 m)
 
 
@@ -64,7 +64,7 @@ def simulate(
     config = replace(setup.config, linearization=linearization)
     reference = BoundingReference(plan, robot, PlanarCommand(vx=vx), accel_mps2=ACCEL_MPS2)
     mpc = RFMPC(config, robot)
-    controller = LocomotionController(mpc, gait, reference, robot, FOOTHOLD_GAIN, SWING_HEIGHT_M)
+    controller = LocomotionController(mpc, gait, reference, robot, CODE_FOOTHOLD_GAIN, SWING_HEIGHT_M)
     start = BodyState(
         p_com_world=np.array([0.0, 0.0, plan.z0]),
         v_com_world=np.array([0.0, 0.0, plan.zdot0]),

@@ -22,6 +22,7 @@ from envs.srb_sim import SRBSimulator
 from experiments import report
 from experiments.closed_loop import Rollout, run
 from rfmpc.config import SIM_TROT_WALK
+from rfmpc.foothold import PAPER_FOOTHOLD_GAIN
 from rfmpc.gait import WALKING_TROT, GaitSchedule
 from rfmpc.locomotion import LocomotionController
 from rfmpc.mpc import RFMPC
@@ -32,7 +33,6 @@ from rfmpc.srb import BodyState
 
 CONTROL_DT_S = 1.0 / SIM_TROT_WALK.rate_hz
 ACCEL_MPS2 = 0.5
-FOOTHOLD_GAIN = 0.5  # the paper's k of eq. 50 (the authors' code: 0.8, notes section 0, item 10)
 
 
 def simulate(command: PlanarCommand, duration_s: float) -> Rollout:
@@ -40,7 +40,11 @@ def simulate(command: PlanarCommand, duration_s: float) -> Rollout:
     robot = PANTHER
     ramp = VelocityRampReference(robot, command, accel_mps2=ACCEL_MPS2)
     controller = LocomotionController(
-        RFMPC(SIM_TROT_WALK, robot), GaitSchedule(WALKING_TROT), RampReference(ramp), robot, FOOTHOLD_GAIN
+        RFMPC(SIM_TROT_WALK, robot),
+        GaitSchedule(WALKING_TROT),
+        RampReference(ramp),
+        robot,
+        PAPER_FOOTHOLD_GAIN,
     )
     sim = SRBSimulator(robot, BodyState.standing(robot), robot.nominal_feet_world())
     return run(controller, sim, duration_s, CONTROL_DT_S)

@@ -28,6 +28,7 @@ import numpy as np
 import qpsolvers
 
 from rfmpc.config import SIM_TROT_WALK, MPCConfig
+from rfmpc.foothold import CODE_FOOTHOLD_GAIN
 from rfmpc.gait import WALKING_TROT, GaitSchedule
 from rfmpc.locomotion import LocomotionController
 from rfmpc.mpc import RFMPC
@@ -39,7 +40,6 @@ from rfmpc.srb import BodyState, rk4_step
 
 CONTROL_DT_S = 0.01
 PHYSICS_DT_S = 0.001
-FOOTHOLD_GAIN = 0.8  # the authors' code's k of eq. 50: the operating points only need a realistic trot
 CLARABEL_AGREEMENT_OPTIONS = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11}
 
 
@@ -62,7 +62,9 @@ def trot_operating_points(config: MPCConfig, ticks: int) -> list[OperatingPoint]
     robot = PANTHER
     gait = GaitSchedule(WALKING_TROT, t0_s=0.0)
     ramp = VelocityRampReference(robot, PlanarCommand(vx=0.5), accel_mps2=0.5)
-    controller = LocomotionController(RFMPC(config, robot), gait, RampReference(ramp), robot, FOOTHOLD_GAIN)
+    controller = LocomotionController(
+        RFMPC(config, robot), gait, RampReference(ramp), robot, CODE_FOOTHOLD_GAIN
+    )
     state = BodyState.standing(robot)
     feet = robot.nominal_feet_world()
     substeps = round(CONTROL_DT_S / PHYSICS_DT_S)

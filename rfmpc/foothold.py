@@ -2,7 +2,7 @@
 
 p_foot = p_shoulder + k T_st v_d + sqrt(z0 / g) (v_shoulder - v_d), projected on the ground z = 0,
 the correction clipped to +-``max_step_m`` per axis. The paper's gain is k = 1/2; the authors' code
-uses k = 0.8 and a 0.15 m clip (notes section 0, item 10).
+uses k = 0.8 and a 0.15 m clip.
 """
 
 from __future__ import annotations
@@ -13,6 +13,18 @@ import numpy as np
 
 from rfmpc.robot import GRAVITY_MPS2, RobotParams
 from rfmpc.srb import BodyState
+
+PAPER_FOOTHOLD_GAIN = 0.5
+"""k of eq. 50 as published (the paper's SRB studies)."""
+CODE_FOOTHOLD_GAIN = 0.8
+"""k of the authors' code (``fcns/``), used where a study follows that code."""
+ROBOT_FOOTHOLD_GAIN = 0.4
+"""k on the jointed robot, whose feet land where the eq. 47-49 swing control sends them: in PyBullet
+the authors' 0.8 pitched the walking trot to 0.055 rad, 0.5 to 0.0096 rad and 0.4 to 0.0087 rad
+(measured)."""
+RUNNING_TROT_FOOTHOLD_GAIN = 0.2
+"""k of the running trot: forward footholds make the MPC settle into a nose-up lean that grows with
+k (T_pred 0.03 s: 0.10 rad at k = 0.5, 0.025 at 0.2, on the SRB plant and in PyBullet, measured)."""
 
 
 def shoulder_motion(

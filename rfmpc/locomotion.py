@@ -19,7 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from rfmpc.contact import KNEE_JOINTS
-from rfmpc.foothold import capture_point_footholds, shoulder_motion
+from rfmpc.foothold import PAPER_FOOTHOLD_GAIN, capture_point_footholds, shoulder_motion
 from rfmpc.leg import feet_world
 from rfmpc.leg_control import SwingGains, leg_torques
 from rfmpc.mpc import ConvexMPC, MPCResult
@@ -112,7 +112,7 @@ class LocomotionController:
         gait: ContactPlan,
         reference: ReferenceSource,
         robot: RobotParams,
-        foothold_gain: float = 0.5,
+        foothold_gain: float = PAPER_FOOTHOLD_GAIN,
         swing_height_m: float = 0.06,
         actuators: ActuatorParams | None = None,
         swing_gains: SwingGains | None = None,

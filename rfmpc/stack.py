@@ -42,6 +42,7 @@ from rfmpc.contact import KneeMomentumObserver
 from rfmpc.errors import ConfigError
 from rfmpc.estimation import ComplementaryFilter, ImuReading
 from rfmpc.event_gait import EventBasedGait
+from rfmpc.foothold import PAPER_FOOTHOLD_GAIN, ROBOT_FOOTHOLD_GAIN, RUNNING_TROT_FOOTHOLD_GAIN
 from rfmpc.gait import RUNNING_TROT, STAND, WALKING_TROT, GaitParams, GaitSchedule
 from rfmpc.leg import feet_position_body
 from rfmpc.leg_control import SwingGains
@@ -308,7 +309,7 @@ class StackConfig:
     mpc: MPCConfig = EXP_TROT_WALK
     gait: GaitParams = WALKING_TROT
     reference: ReferenceSpec = field(default_factory=RampSpec)
-    foothold_gain: float = 0.4
+    foothold_gain: float = ROBOT_FOOTHOLD_GAIN
     swing_height_m: float = 0.06
     touchdown_depth_m: float = 0.002
     swing_gains: SwingGains = field(default_factory=SwingGains)
@@ -365,7 +366,7 @@ GAIN_SETS = ("exp", "sim")
 _SRB_PLANT = {
     "leg_mass": None,
     "footholds_in_mpc": False,
-    "foothold_gain": 0.5,
+    "foothold_gain": PAPER_FOOTHOLD_GAIN,
     "state_source": StateSource.GROUND_TRUTH,
     "contact_detection": ContactDetection.SCHEDULE,
 }
@@ -378,8 +379,7 @@ def preset(motion: str, gains: str = "exp", **overrides) -> StackConfig:
 
     ``"exp"``: the jointed robot (the multibody simulation and hardware): the experiment gains,
     estimator and observer, leg-inertia feed-forward, the landing legs' footholds in the MPC and
-    k = 0.4 of eq. 50 (with feet that land where they are sent, the authors' 0.8 pitched the trot
-    to 0.055 rad, 0.5 to 0.0096 rad and 0.4 to 0.0087 rad in PyBullet, measured). ``"sim"``: the
+    k = :data:`rfmpc.foothold.ROBOT_FOOTHOLD_GAIN` of eq. 50. ``"sim"``: the
     paper's single-rigid-body plant with the simulation gains. The bound uses the Sim. Bound gains
     in both (the Exp. Bound gains as published fall in PyBullet); the running trot has only the
     Exp. column. ``overrides`` are :class:`StackConfig` fields.
@@ -407,7 +407,7 @@ def preset(motion: str, gains: str = "exp", **overrides) -> StackConfig:
             "mpc": RUNNING_TROT_MPC,
             "gait": RUNNING_TROT,
             "reference": RampSpec(),
-            "foothold_gain": 0.2,
+            "foothold_gain": RUNNING_TROT_FOOTHOLD_GAIN,
         }
     else:
         fields = {"mpc": SIM_BOUND, "gait": BOUND_TIMING, "reference": BoundSpec()}

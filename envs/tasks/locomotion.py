@@ -1,13 +1,18 @@
-"""The velocity-tracking terms shared by the trot and the bound."""
+"""Velocity-tracking tasks (trot, bound): a velocity command on flat ground, and their reward terms."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
+from envs.rocking import RockingMotion
 from envs.tasks.base import height_error, tilt, velocity_tracking, yaw_rate_tracking
 from envs.world import World
+from rfmpc.fall import LOCOMOTION_FALL, FallLimits
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState
+from rfmpc.stack import RampSpec, StackConfig, preset
 
 LOCOMOTION_WEIGHTS = {
     "tracking": 1.0,
@@ -17,7 +22,7 @@ LOCOMOTION_WEIGHTS = {
     "alive": 0.2,
     "qp_failure": -1.0,
 }
-"""Default reward weights of the locomotion tasks."""
+"""Default reward weights of the velocity tasks."""
 
 
 def locomotion_kernels(
@@ -33,3 +38,35 @@ def locomotion_kernels(
         "alive": 1.0,
         "qp_failure": float(qp_failures),
     }
+
+
+@dataclass(frozen=True)
+class VelocityTask:
+    """A gait of :func:`rfmpc.stack.preset` tracking a (vx [m/s], vy [m/s], yaw rate [rad/s])
+    command on flat ground.
+
+    Attributes:
+        name: the id's stem.
+        motion: the stack preset.
+        reference: the reference spec type the command fills (:class:`rfmpc.stack.RampSpec` or a
+            subclass, e.g. :class:`rfmpc.stack.BoundSpec`).
+        default_command: the command when none is given.
+    """
+
+    name: str
+    motion: str
+    reference: type[RampSpec]
+    default_command: tuple[float, float, float]
+    reward_weights: dict[str, float] = field(default_factory=lambda: dict(LOCOMOTION_WEIGHTS))
+    fall_limits: FallLimits = LOCOMOTION_FALL
+
+    def world(self, platform_motion: RockingMotion | None) -> World:
+        """Flat ground."""
+        return World()
+
+    def stack_config(self, gains: str, command: np.ndarray) -> StackConfig:
+        """The preset on a velocity ramp to ``command``."""
+        vx, vy, yaw_rate = (float(c) for c in command)
+        return preset(self.motion, gains, reference=self.reference(vx, vy, yaw_rate))
+
+    reward_kernels = staticmethod(locomotion_kernels)

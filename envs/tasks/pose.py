@@ -1,4 +1,5 @@
-"""``Panther/Pose-v0``: body pose control on all four feet (Table II Pose gains).
+"""``Panther/Pose-v0``: body pose control on all four feet (Table II Pose gains), and the pose
+tasks' shared parts.
 
 Command: (height offset [m], pitch [rad], yaw [rad]) of the commanded pose, held from t = 0
 (default the nominal stand). Reward: pose tracking exp(-|log(R_cmd^T R)|^2 / 0.1^2), yaw rate
@@ -51,19 +52,32 @@ def pose_kernels(truth: BodyState, command: np.ndarray, qp_failures: int, world:
 
 @dataclass(frozen=True)
 class PoseTask:
-    """Pose control on flat ground."""
+    """A held pose of :func:`rfmpc.stack.preset` ``motion``, on flat ground or on a rocking platform.
 
-    name: str = "pose"
-    default_command: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    Attributes:
+        name: the id's stem.
+        motion: the stack preset ("pose" or "balance").
+        platform_top_m: height of the platform's surface when level [m]; None for flat ground.
+    """
+
+    name: str
+    motion: str
     reward_weights: dict[str, float] = field(default_factory=lambda: dict(POSE_WEIGHTS))
+    platform_top_m: float | None = None
+    default_command: tuple[float, float, float] = (0.0, 0.0, 0.0)
     fall_limits: FallLimits = LOCOMOTION_FALL
 
     def world(self, platform_motion: RockingMotion | None) -> World:
-        """Flat ground."""
-        return World()
+        """Flat ground, or the platform rocking as given (default :class:`RockingMotion`)."""
+        if self.platform_top_m is None:
+            return World()
+        return World(self.platform_top_m, RockingMotion() if platform_motion is None else platform_motion)
 
     def stack_config(self, gains: str, command: np.ndarray) -> StackConfig:
-        """The pose preset holding ``command``."""
-        return preset("pose", gains, reference=pose_spec(command, self.world(None)))
+        """The preset holding ``command`` over the task's ground."""
+        return preset(self.motion, gains, reference=pose_spec(command, self.world(None)))
 
     reward_kernels = staticmethod(pose_kernels)
+
+
+POSE = PoseTask(name="pose", motion="pose")

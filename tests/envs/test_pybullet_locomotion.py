@@ -13,7 +13,8 @@ import pytest
 from envs.pybullet_sim import PyBulletPanther, quaternion_from_rotation, rotation_from_quaternion
 from rfmpc import so3
 from rfmpc.bound_reference import BoundingPlan
-from rfmpc.config import EXP_BOUND, EXP_POSE, EXP_TROT_RUN, EXP_TROT_WALK, SIM_BOUND
+from rfmpc.config import EXP_BOUND, EXP_POSE, EXP_TROT_WALK, SIM_BOUND
+from rfmpc.foothold import ROBOT_FOOTHOLD_GAIN, RUNNING_TROT_FOOTHOLD_GAIN
 from rfmpc.gait import RUNNING_TROT, STAND, WALKING_TROT, GaitParams, GaitSchedule
 from rfmpc.leg import feet_world
 from rfmpc.leg_control import SwingGains, leg_torques
@@ -22,12 +23,12 @@ from rfmpc.mpc import RFMPC
 from rfmpc.reference import PlanarCommand, VelocityRampReference
 from rfmpc.reference_sources import BoundingReference, PoseReference, RampReference
 from rfmpc.robot import PANTHER, ActuatorParams, LegMassModel, leg_inertia
+from rfmpc.stack import RUNNING_TROT_MPC
 from rfmpc.swing import swing_foot_state
 
 LEGS = tuple(leg_inertia(leg) for leg in range(4))
 """The URDF's leg links, the model of the eq. 47 feed-forward."""
 
-FOOTHOLD_GAIN = 0.4
 """k of eq. 50 for the walking gaits here, with ``footholds_in_mpc``. With the eqs. 47-49 servo the
 feet land where they are sent, and forward footholds pitch the body: in the 0.5 m/s trot the max
 orientation error is 0.0087 rad at k = 0.4, 0.017 at 0.5, 0.029 at 0.6 (measured; without
@@ -59,7 +60,7 @@ def run(sim, controller, seconds, on_step=None, push=None):
     return sim.measure()
 
 
-def controller_for(gait, reference, config=EXP_TROT_WALK, foothold_gain=FOOTHOLD_GAIN):
+def controller_for(gait, reference, config=EXP_TROT_WALK, foothold_gain=ROBOT_FOOTHOLD_GAIN):
     """RF-MPC with the eqs. 47-49 swing servo on the URDF's legs, swing footholds in the MPC."""
     return LocomotionController(
         RFMPC(config), gait, reference, PANTHER, foothold_gain, leg_inertia=LEGS, footholds_in_mpc=True
@@ -227,8 +228,10 @@ def test_running_trot_with_flight_phases_at_half_a_metre_per_second(sim):
         tracking(t, measurement, controller)
         airborne.append(not measurement.foot_contact.any())
 
-    config = replace(EXP_TROT_RUN, dt_pred_s=0.03)
-    controller = trot_controller(PlanarCommand(vx=0.5), RUNNING_TROT, config=config, foothold_gain=0.2)
+    config = RUNNING_TROT_MPC
+    controller = trot_controller(
+        PlanarCommand(vx=0.5), RUNNING_TROT, config=config, foothold_gain=RUNNING_TROT_FOOTHOLD_GAIN
+    )
     final = run(sim, controller, 4.0, record)
     assert np.mean(airborne[1500:]) > 0.1  # it runs: all feet off the ground 18 % of the time (measured)
     assert max(tracking.pitch) < 0.08  # measured 0.042 rad
