@@ -39,7 +39,7 @@ from rfmpc.config import (
     MPCConfig,
 )
 from rfmpc.contact import KneeMomentumObserver
-from rfmpc.errors import ConfigError
+from rfmpc.errors import ConfigError, ShapeError
 from rfmpc.estimation import ComplementaryFilter, ImuReading
 from rfmpc.event_gait import EventBasedGait
 from rfmpc.foothold import PAPER_FOOTHOLD_GAIN, ROBOT_FOOTHOLD_GAIN, RUNNING_TROT_FOOTHOLD_GAIN
@@ -96,8 +96,6 @@ class Measurement(NamedTuple):
         Raises:
             ShapeError: a field has the wrong shape or a non-finite entry.
         """
-        from rfmpc.errors import ShapeError
-
         shapes = {"q": (N_JOINTS,), "dq": (N_JOINTS,), "imu_quaternion_wxyz": (4,), "imu_gyro_body": (3,),
                   "imu_specific_force_body": (3,), "tau": (N_JOINTS,)}  # fmt: skip
         if not math.isfinite(self.t_s):
@@ -472,10 +470,18 @@ class LocomotionStack:
         """Start over at ``measurement.t_s`` (0 without one): a fresh gait, reference, MPC (its
         solver warm start dropped), observer and estimator.
 
-        The estimator starts from ``measurement.ground_truth`` if given, else at rest with the body
-        level at the IMU's orientation and its CoM over the feet at the height the leg kinematics
-        give (feet on the estimator's ground).
+        The estimator starts from ``measurement.ground_truth`` if given, else at rest, oriented as
+        the IMU says, its CoM above the feet at the height the leg kinematics give (the feet on the
+        estimator's ground, or on the pose reference's where the estimator assumes none).
+
+        Raises:
+            ShapeError: ``measurement`` has a malformed or non-finite field, or neither an IMU
+                orientation nor a ground truth to start from.
         """
+        if measurement is not None:
+            measurement.validate()
+            if measurement.ground_truth is None and measurement.imu_quaternion_wxyz is None:
+                raise ShapeError("reset needs a measurement with the IMU orientation or the ground truth")
         config = self.config
         t0 = 0.0 if measurement is None else float(measurement.t_s)
         self._gait = GaitSchedule(config.gait, t0)
@@ -509,7 +515,10 @@ class LocomotionStack:
         """At rest, oriented as the IMU says, the CoM above the mean foot at the kinematics' height."""
         rotation = rotation_from_quaternion(m.imu_quaternion_wxyz)
         feet = feet_position_body(m.q, self.config.robot) @ rotation.T
-        ground = self.config.estimator.ground_height_m or 0.0
+        ground = self.config.estimator.ground_height_m
+        if ground is None:
+            reference = self.config.reference
+            ground = reference.ground_height_m if isinstance(reference, PoseSpec) else 0.0
         p = np.array([0.0, 0.0, ground + self.config.robot.foot_radius_m - feet[:, 2].mean()])
         return BodyState(p, np.zeros(3), rotation, np.zeros(3))
 

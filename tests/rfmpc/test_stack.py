@@ -252,3 +252,18 @@ def test_a_stack_config_is_frozen_and_replaceable():
     with pytest.raises(AttributeError):
         config.foothold_gain = 0.8
     assert replace(config, foothold_gain=0.8).foothold_gain == 0.8
+
+
+def test_reset_refuses_a_measurement_it_cannot_start_from():
+    stack = LocomotionStack.from_config(preset("pose"))
+    with pytest.raises(ShapeError, match="IMU orientation or the ground truth"):
+        stack.reset(standing_measurement(imu_quaternion_wxyz=None, ground_truth=None))
+    with pytest.raises(ShapeError, match="dq"):
+        stack.reset(standing_measurement(dq=np.zeros(3)))
+
+
+def test_without_ground_truth_the_stack_starts_from_the_imu_and_the_leg_kinematics():
+    stack = LocomotionStack.from_config(preset("balance"))  # the estimator assumes no ground height
+    stack.reset(standing_measurement(ground_truth=None))
+    np.testing.assert_allclose(stack.body.p_com_world, [0.0, 0.0, 0.2], atol=1e-12)
+    np.testing.assert_allclose(stack.body.R_world_from_body, np.eye(3), atol=1e-15)
