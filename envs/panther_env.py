@@ -4,9 +4,9 @@
 of :mod:`envs.tasks`), each with ``backend="pybullet"`` (full multibody, default) or
 ``backend="srb"`` (the nonlinear single-rigid-body plant of the paper, for fast training).
 
-**The loop.** An environment is a backend (:mod:`envs.pybullet_backend`, :mod:`envs.srb_backend`),
-the robot stack of :mod:`rfmpc.stack`, a task and an action parameterisation
-(:mod:`policies.actions`). Every ``decision_period_s`` (0.04 s) the action sets the stack's inputs;
+**The loop.** An environment is a backend (:mod:`envs.backend`: :mod:`envs.pybullet_backend`,
+:mod:`envs.srb_backend`), the robot stack of :mod:`rfmpc.stack`, a task and an action
+parameterisation (:mod:`policies.actions`). Every ``decision_period_s`` (0.04 s) the action sets the stack's inputs;
 in between the stack runs RF-MPC at the Table II rate (250 Hz Exp. gains on PyBullet, 100 Hz Sim.
 gains on the SRB plant) and, on PyBullet, estimation, contact detection and the stance and swing
 joint torques every 1 ms physics step. The zero action is exactly the pure RF-MPC baseline.
@@ -45,6 +45,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from envs.backend import ForceBackend, JointBackend
 from envs.disturbance import Push
 from envs.loops import HeldForceLoop, run_servo_loop
 from envs.rocking import RockingMotion
@@ -191,7 +192,7 @@ class PantherEnv(gymnasium.Env):
         self.timing_in_info = bool(timing_in_info)
         self.stack = LocomotionStack.from_config(self.stack_config)
         self.last_mpc_solve_ms = 0.0
-        self.plant = None
+        self.plant: JointBackend | ForceBackend | None = None
         """The simulated robot, the backend (:class:`envs.pybullet_backend.PyBulletBackend` or
         :class:`envs.srb_backend.SRBBackend`), made at the first reset."""
         self._viewer = None
@@ -214,7 +215,7 @@ class PantherEnv(gymnasium.Env):
             )
         return self._observation(), {"t": 0.0}
 
-    def _make_backend(self):
+    def _make_backend(self) -> JointBackend | ForceBackend:
         if self.backend == "srb":
             plant = replace(
                 PANTHER,

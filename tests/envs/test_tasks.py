@@ -68,3 +68,17 @@ def test_reward_weights_by_term_name_scale_their_terms():
     assert weighted.terms["tracking"] == default.terms["tracking"]
     with pytest.raises(ValueError, match="unknown terms"):
         gymnasium.make("Panther/Trot-v0", backend="srb", reward_weights={"style": 1.0})
+
+
+def test_both_backends_follow_their_protocol():
+    from envs.backend import ForceBackend, JointBackend
+    from envs.pybullet_backend import PyBulletBackend
+    from envs.srb_backend import SRBBackend
+
+    for backend, protocol in ((PyBulletBackend, JointBackend), (SRBBackend, ForceBackend)):
+        members = {name for name in dir(protocol) if not name.startswith("_")} - {
+            "physics_dt_s",
+            "world",
+            "sim",
+        }
+        assert members <= set(dir(backend)), (backend, members - set(dir(backend)))
