@@ -8,8 +8,8 @@ PyBullet client.
 from __future__ import annotations
 
 import numpy as np
-import pybullet
 
+from envs.pybullet_quiet import pybullet
 from envs.pybullet_sim import PyBulletPanther, rotation_from_quaternion
 from envs.rocking import BOARD_HALF_THICKNESS_M, RockingMotion
 

@@ -7,35 +7,17 @@ exist only here, in :func:`rotation_from_quaternion` (PyBullet's x, y, z, w orde
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Callable
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
 
 from envs.panther_urdf import JOINT_NAMES, URDF_PATH
+from envs.pybullet_quiet import bullet_client, pybullet, silenced
 from rfmpc.errors import ConfigError
 from rfmpc.leg import SIDE, inverse_kinematics
 from rfmpc.robot import GRAVITY_MPS2, LEG_NAMES, PANTHER, RobotParams
 from rfmpc.srb import BodyState
-
-
-@contextmanager
-def _quiet_stdout():
-    """Send the process's file descriptor 1 to /dev/null for the block (C-level prints included)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 1)
-            yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
 
 
 def rotation_from_quaternion(quaternion_xyzw) -> np.ndarray:
@@ -103,7 +85,7 @@ class PyBulletPanther:
         self.foot_radius_m = robot.foot_radius_m
         self.ground_friction = float(friction)
         self.fixed_base = bool(fixed_base)
-        with _quiet_stdout():  # PyBullet's C code prints "argv[0]=" on connecting
+        with silenced(1):  # PyBullet's C code prints "argv[0]=" on connecting
             self.client = bullet_client.BulletClient(
                 connection_mode=pybullet.GUI if render else pybullet.DIRECT
             )
