@@ -9,7 +9,8 @@ of :mod:`envs.tasks`), each with ``backend="pybullet"`` (full multibody, default
 parameterisation (:mod:`policies.actions`). Every ``decision_period_s`` (0.04 s) the action sets
 the stack's inputs; in between the stack runs RF-MPC at the Table II rate (250 Hz Exp. gains on
 PyBullet, 100 Hz Sim. gains on the SRB plant) and, on PyBullet, estimation, contact detection and
-the stance and swing joint torques every 1 ms physics step. The zero action is exactly the pure RF-MPC baseline.
+the stance and swing joint torques every 1 ms physics step. The zero action is exactly the pure
+RF-MPC baseline.
 
 **Action** (Box [-1, 1]^size, float32): by default the 17 entries of
 :class:`policies.actions.GaitFootholdBodyAction` (gait timing, foothold residuals, body-reference
