@@ -37,6 +37,10 @@ class Backend(Protocol):
         sensor noise from ``rng``. The first measurement (t = 0)."""
         ...
 
+    def set_friction(self, friction: float) -> None:
+        """The ground's friction coefficient from the next :meth:`reset` on."""
+        ...
+
     @property
     def truth(self) -> BodyState:
         """The simulator's base state now, in {S}."""

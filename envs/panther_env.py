@@ -52,19 +52,21 @@ from envs.loops import HeldForceLoop, run_servo_loop
 from envs.rocking import RockingMotion
 from envs.srb_backend import SRBBackend
 from envs.tasks import TASKS
+from envs.tasks.base import check_command
 from policies.actions import ActionParameterization, action_parameterization
-from rfmpc.errors import ConfigError, ShapeError
+from rfmpc.errors import ActionError, ConfigError
 from rfmpc.fall import has_fallen
 from rfmpc.mpc import MPCResult
 from rfmpc.reference import HorizonReference
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState
-from rfmpc.stack import ContactDetection, LocomotionStack, Measurement, StateSource
+from rfmpc.stack import ContactDetection, LocomotionStack, Measurement, StackConfig, StateSource
 
 PHYSICS_DT_S = 0.001
 BACKENDS = ("pybullet", "srb")
 STATE_SOURCES = tuple(s.value for s in StateSource)
 CONTACT_DETECTIONS = tuple(c.value for c in ContactDetection)
+RESET_OPTIONS = ("command", "push", "friction")
 _STATE_BOUNDS = np.concatenate(
     [
         np.full(9, 1.0),  # rotation matrix entries
@@ -81,6 +83,18 @@ _STATE_BOUNDS = np.concatenate(
 beyond normal motion)."""
 
 
+def _checked_push(push) -> Push | None:
+    if push is not None and not isinstance(push, Push):
+        raise ValueError(f"push must be an envs.disturbance.Push or None, got {push!r}")
+    return push
+
+
+def _checked_friction(friction) -> float:
+    if not (isinstance(friction, int | float) and np.isfinite(friction) and friction > 0.0):
+        raise ValueError(f"friction must be a finite number > 0, got {friction!r}")
+    return float(friction)
+
+
 class PantherEnv(gymnasium.Env):
     """Panther with RF-MPC underneath; see the module docstring for spaces, reward and timing.
 
@@ -89,6 +103,7 @@ class PantherEnv(gymnasium.Env):
         backend: "pybullet" (multibody) or "srb" (single rigid body).
         command: the task's command (trot and bound: vx [m/s], vy [m/s], yaw rate [rad/s]; pose and
             balance: height offset [m], pitch [rad], yaw [rad]); None for the task's default.
+            Commands beyond the task's ``command_limits`` are refused.
         decision_period_s: time between actions, a multiple of the MPC period; physics step (1 ms),
             MPC period and decision period are checked together in :attr:`timing`.
         render_mode: None, "rgb_array" (headless TinyRenderer) or "human".
@@ -157,23 +172,22 @@ class PantherEnv(gymnasium.Env):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {render_mode!r}")
         self.render_mode = render_mode
-        self.command = np.asarray(self.task.default_command if command is None else command, dtype=float)
-        if self.command.shape != (3,) or not np.isfinite(self.command).all():
-            raise ValueError(f"command must be three finite numbers, got {command!r}")
-        if not (
-            np.isfinite(friction) and friction > 0.0 and np.isfinite(mass_scale) and 0.0 < mass_scale <= 3.0
-        ):
-            raise ValueError(f"friction must be > 0 and mass_scale in (0, 3], got {friction}, {mass_scale}")
-        if push is not None and not isinstance(push, Push):
-            raise ValueError(f"push must be an envs.disturbance.Push, got {push!r}")
-        self.friction, self.mass_scale, self.push = float(friction), float(mass_scale), push
+        self._defaults = {
+            "command": check_command(self.task, self.task.default_command if command is None else command),
+            "push": _checked_push(push),
+            "friction": _checked_friction(friction),
+        }
+        self.command, self.push, self.friction = (self._defaults[key] for key in RESET_OPTIONS)
+        if not (np.isfinite(mass_scale) and 0.0 < mass_scale <= 3.0):
+            raise ValueError(f"mass_scale must be in (0, 3], got {mass_scale!r}")
+        self.mass_scale = float(mass_scale)
         self.state_source, self.contact_detection = state_source, contact_detection
         self.world = self.task.world(platform_motion)
-        self.stack_config = replace(
-            self.task.stack_config("exp" if pybullet else "sim", self.command),
-            state_source=state_source, contact_detection=contact_detection, qp_solver=qp_solver,
-            servo_dt_s=PHYSICS_DT_S,
-        )  # fmt: skip
+        self._overrides = {
+            "state_source": state_source, "contact_detection": contact_detection, "qp_solver": qp_solver,
+            "servo_dt_s": PHYSICS_DT_S,
+        }  # fmt: skip
+        self.stack_config = self._stack_config(self.command)
         try:
             self.timing = self.stack_config.timing(float(decision_period_s))
         except ConfigError as error:
@@ -198,13 +212,31 @@ class PantherEnv(gymnasium.Env):
         :class:`envs.srb_backend.SRBBackend`), made at the first reset."""
         self._viewer = None
 
+    def _stack_config(self, command: np.ndarray) -> StackConfig:
+        gains = "exp" if self.backend == "pybullet" else "sim"
+        return replace(self.task.stack_config(gains, command), **self._overrides)
+
     # --- episode ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Stand the robot at rest (a few millimetres of seeded height noise) and start the task."""
+        """Stand the robot at rest (a few millimetres of seeded height noise) and start the task.
+
+        ``options`` (this episode only; later resets without them go back to the ``make``
+        arguments): ``"command"`` (three numbers, the task's command), ``"push"`` (an
+        :class:`envs.disturbance.Push` or None), ``"friction"`` (the ground's coefficient, > 0).
+
+        Raises:
+            ValueError: ``options`` is not a dict, has another key, or a value out of its range.
+        """
+        episode = self._episode_options(options)
         super().reset(seed=seed)
+        if not np.array_equal(episode["command"], self.command):
+            self.stack_config = self._stack_config(episode["command"])
+            self.stack = LocomotionStack.from_config(self.stack_config)
+        self.command, self.push, self.friction = (episode[key] for key in RESET_OPTIONS)
         height = PANTHER.nominal_height_m + float(self.np_random.uniform(-0.005, 0.005))
         if self.plant is None:
             self.plant = self._make_backend()
+        self.plant.set_friction(self.friction)
         self._measurement = self.plant.reset(self.np_random, height)
         self.stack.reset(self._measurement)
         self._t = 0.0
@@ -216,6 +248,24 @@ class PantherEnv(gymnasium.Env):
             )
         return self._observation(), {"t": 0.0}
 
+    def _episode_options(self, options) -> dict:
+        """The make-time values with ``options`` applied, checked."""
+        if options is None:
+            return dict(self._defaults)
+        if not isinstance(options, Mapping):
+            raise ValueError(f"options must be a dict with keys from {RESET_OPTIONS}, got {options!r}")
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset options {unknown}; the options are {RESET_OPTIONS}")
+        episode = dict(self._defaults)
+        if "command" in options:
+            episode["command"] = check_command(self.task, options["command"])
+        if "push" in options:
+            episode["push"] = _checked_push(options["push"])
+        if "friction" in options:
+            episode["friction"] = _checked_friction(options["friction"])
+        return episode
+
     def _make_backend(self) -> JointBackend | ForceBackend:
         if self.backend == "srb":
             plant = replace(
@@ -224,7 +274,7 @@ class PantherEnv(gymnasium.Env):
                 inertia_body=tuple(self.mass_scale * i for i in PANTHER.inertia_body),
             )
             return SRBBackend(plant, PHYSICS_DT_S, self.friction, self.world)
-        from envs.pybullet_backend import PyBulletBackend  # PyBullet prints a banner on import
+        from envs.pybullet_backend import PyBulletBackend  # here: SRB-only use needs no PyBullet
 
         return PyBulletBackend(
             PANTHER, PHYSICS_DT_S, self.friction, self.mass_scale, self.world,
@@ -233,11 +283,14 @@ class PantherEnv(gymnasium.Env):
 
     def step(self, action):
         """Apply one action for ``decision_period_s``; returns (obs, reward, terminated, truncated, info)."""
-        action = np.asarray(action, dtype=float)
+        try:
+            action = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            raise ActionError(f"action must be {self.action.size} numbers, got {action!r}") from None
         if action.shape != (self.action.size,):
-            raise ShapeError(f"action must have shape ({self.action.size},), got {action.shape}")
+            raise ActionError(f"action must have shape ({self.action.size},), got {action.shape}")
         if not np.isfinite(action).all():
-            raise ShapeError(f"action must be finite, got {action}")
+            raise ActionError(f"action must be finite, got {action}")
         action = np.clip(action, -1.0, 1.0)
         self.action.apply(self.stack, action, self._t)
         steps = self.timing.physics_steps_per_decision

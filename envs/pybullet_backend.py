@@ -65,6 +65,10 @@ class PyBulletBackend:
         self._imu: SimulatedImu | None = None
         self._state: SimulatedState | None = None
 
+    def set_friction(self, friction: float) -> None:
+        """The ground's friction coefficient from the next :meth:`reset` on (the world is rebuilt there)."""
+        self.sim.ground_friction = float(friction)
+
     def reset(self, rng: np.random.Generator, height_m: float) -> Measurement:
         """Stand the robot at rest, its base ``height_m`` above the feet on the world's ground; a new
         IMU (biases drawn from ``rng``). Returns the first measurement (t = 0)."""

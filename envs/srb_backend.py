@@ -40,6 +40,10 @@ class SRBBackend:
         self.world = World() if world is None else world
         self.sim: SRBSimulator | None = None
 
+    def set_friction(self, friction: float) -> None:
+        """The ground's Coulomb coefficient from the next :meth:`reset` on."""
+        self.friction = float(friction)
+
     def reset(self, rng: np.random.Generator, height_m: float) -> Measurement:
         """The body at rest ``height_m`` above the feet, under the shoulders on the world's ground
         (``rng`` is unused: the plant has no sensor noise)."""

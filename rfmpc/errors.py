@@ -15,3 +15,7 @@ class ConfigError(RFMPCError, ValueError):
 
 class ShapeError(RFMPCError, ValueError):
     """An array argument has the wrong shape or contains non-finite numbers."""
+
+
+class ActionError(RFMPCError, ValueError):
+    """A policy's action has the wrong shape or contains non-finite numbers."""

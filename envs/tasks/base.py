@@ -39,6 +39,10 @@ class Task(Protocol):
     """Default weight per reward term; the term names are those of :meth:`reward_kernels`."""
     fall_limits: FallLimits
     """When an episode ends by a fall."""
+    command_names: tuple[str, str, str]
+    """What each command entry is, with its unit (for messages)."""
+    command_limits: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+    """(low, high) per command entry: commands beyond them are refused."""
 
     def world(self, platform_motion: RockingMotion | None) -> World:
         """The ground of the task (``platform_motion``: the user's choice of rocking, if any)."""
@@ -53,6 +57,26 @@ class Task(Protocol):
     ) -> dict[str, float]:
         """Each reward term before its weight, from the true state after a decision."""
         ...
+
+
+def check_command(task: Task, command) -> np.ndarray:
+    """``command`` as a (3,) float array, checked against the task's limits.
+
+    Raises:
+        ValueError: not three finite numbers, or an entry beyond the task's limits.
+    """
+    array = np.asarray(command, dtype=float) if np.ndim(command) == 1 else np.full(0, np.nan)
+    if array.shape != (3,) or not np.isfinite(array).all():
+        raise ValueError(f"command must be three finite numbers, got {command!r}")
+    for value, name, (low, high) in zip(array, task.command_names, task.command_limits):
+        if not low <= value <= high:
+            ranges = ", ".join(
+                f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in zip(task.command_names, task.command_limits)
+            )
+            raise ValueError(
+                f"command {name} = {value:g} is beyond what the {task.name} task supports: {ranges}"
+            )
+    return array
 
 
 def velocity_tracking(truth: BodyState, command_heading: np.ndarray) -> float:

@@ -51,14 +51,17 @@ class VelocityTask:
         reference: the reference spec type the command fills (:class:`rfmpc.stack.RampSpec` or a
             subclass, e.g. :class:`rfmpc.stack.BoundSpec`).
         default_command: the command when none is given.
+        command_limits: (low, high) of vx [m/s], vy [m/s], yaw rate [rad/s].
     """
 
     name: str
     motion: str
     reference: type[RampSpec]
     default_command: tuple[float, float, float]
+    command_limits: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
     reward_weights: dict[str, float] = field(default_factory=lambda: dict(LOCOMOTION_WEIGHTS))
     fall_limits: FallLimits = LOCOMOTION_FALL
+    command_names: tuple[str, str, str] = ("vx [m/s]", "vy [m/s]", "yaw rate [rad/s]")
 
     def world(self, platform_motion: RockingMotion | None) -> World:
         """Flat ground."""

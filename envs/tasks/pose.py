@@ -2,8 +2,9 @@
 tasks' shared parts.
 
 Command: (height offset [m], pitch [rad], yaw [rad]) of the commanded pose, held from t = 0
-(default the nominal stand). Reward: pose tracking exp(-|log(R_cmd^T R)|^2 / 0.1^2), yaw rate
-toward 0, height toward the commanded height, alive, failed QPs (no tilt term: pitch is commanded).
+(default the nominal stand; limits :data:`POSE_LIMITS`). Reward: pose tracking
+exp(-|log(R_cmd^T R)|^2 / 0.1^2), yaw rate toward 0, height toward the commanded height, alive,
+failed QPs (no tilt term: pitch is commanded).
 """
 
 from __future__ import annotations
@@ -29,6 +30,11 @@ POSE_WEIGHTS = {
     "qp_failure": -1.0,
 }
 """Default reward weights of the pose task."""
+
+
+POSE_LIMITS = ((-0.06, 0.06), (-0.7, 0.7), (-0.6, 0.6))
+"""Pose commands: height offset [m], pitch and yaw [rad] (pitch 0.7 rad and yaw 0.6 rad with a 6 cm
+offset held for 3 s on both backends, measured)."""
 
 
 def pose_spec(command: np.ndarray, world: World) -> PoseSpec:
@@ -66,6 +72,8 @@ class PoseTask:
     platform_top_m: float | None = None
     default_command: tuple[float, float, float] = (0.0, 0.0, 0.0)
     fall_limits: FallLimits = LOCOMOTION_FALL
+    command_names: tuple[str, str, str] = ("height offset [m]", "pitch [rad]", "yaw [rad]")
+    command_limits: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] = POSE_LIMITS
 
     def world(self, platform_motion: RockingMotion | None) -> World:
         """Flat ground, or the platform rocking as given (default :class:`RockingMotion`)."""

@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils import env_checker
 
 import envs  # noqa: F401 - registers the ids
-from rfmpc.errors import ShapeError
+from rfmpc.errors import ActionError
 
 IDS = ("Panther/Trot-v0", "Panther/Bound-v0", "Panther/Pose-v0", "Panther/Balance-v0")
 BACKENDS = ("pybullet", "srb")
@@ -100,9 +100,9 @@ def test_zero_action_bounds_at_one_metre_per_second(backend):
 def test_bad_actions_raise_a_clear_error():
     env = gymnasium.make("Panther/Pose-v0", backend="srb")
     env.reset(seed=0)
-    with pytest.raises(ShapeError, match="shape"):
+    with pytest.raises(ActionError, match="shape"):
         env.step(np.zeros(5, dtype=np.float32))
-    with pytest.raises(ShapeError, match="finite"):
+    with pytest.raises(ActionError, match="finite"):
         env.step(np.full(17, np.nan, dtype=np.float32))
     env.close()
 
@@ -210,4 +210,48 @@ def test_random_actions_do_not_knock_the_baseline_over():
             action = np.clip(rng.normal(0.0, 1.0, 17), -1.0, 1.0).astype(np.float32)
             _, _, terminated, _, _ = env.step(action)
             assert not terminated
+    env.close()
+
+
+def test_reset_options_set_this_episode_and_unknown_ones_raise():
+    from envs.disturbance import Push
+
+    env = gymnasium.make("Panther/Trot-v0", backend="srb")
+    zero = np.zeros(17, dtype=np.float32)
+    push = Push((0.0, 30.0, 0.0), 0.1, 0.2)
+    env.reset(seed=0, options={"command": (0.2, 0.0, 0.0), "push": push, "friction": 0.5})
+    unwrapped = env.unwrapped
+    assert unwrapped.stack.velocity_command.vx == 0.2 and unwrapped.plant.sim.friction == 0.5
+    for _ in range(10):
+        obs = env.step(zero)[0]
+    assert obs[48] == pytest.approx(0.2)  # the command in the observation
+    assert unwrapped.body.v_com_world[1] > 0.1  # the push acted
+    env.reset(seed=0)  # back to the make-time values
+    assert unwrapped.stack.velocity_command.vx == 0.5 and unwrapped.plant.sim.friction == 1.0
+    assert unwrapped.push is None
+    for bad, match in (
+        ("fast", "dict"),
+        ({"speed": 1.0}, "unknown reset options"),
+        ({"command": (100.0, 0.0, 0.0)}, "beyond what the trot task supports"),
+        ({"command": (0.0, 0.0, 50.0)}, "yaw rate"),
+        ({"friction": -1.0}, "friction"),
+        ({"push": (0.0, 20.0, 0.0)}, "Push"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            env.reset(seed=0, options=bad)
+
+
+def test_commands_beyond_the_task_are_refused_at_make():
+    with pytest.raises(ValueError, match="vx"):
+        gymnasium.make("Panther/Trot-v0", backend="srb", command=(3.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="pitch"):
+        gymnasium.make("Panther/Pose-v0", backend="srb", command=(0.0, 1.2, 0.0))
+
+
+def test_friction_option_reaches_the_pybullet_ground():
+    env = gymnasium.make("Panther/Trot-v0")
+    env.reset(seed=0)
+    env.reset(seed=0, options={"friction": 0.3})
+    plant = env.unwrapped.plant.sim
+    assert plant.client.getDynamicsInfo(plant.ground, -1)[1] == pytest.approx(0.3)
     env.close()
