@@ -32,12 +32,14 @@ def run_servo_loop(
     measurement: Measurement,
     steps: int,
     disturbance: Disturbance | None = None,
+    on_tick: Callable[[Measurement, LocomotionCommand], None] | None = None,
 ) -> tuple[Measurement, list[MPCResult]]:
     """``steps`` physics steps of ``stack`` on a joint-level ``backend`` (its ``step(JointCommand,
     external_force_world)`` returns the next measurement), from ``measurement``.
 
     Returns the last measurement and the MPC results of the ticks among the steps. The disturbance
-    acts at the body's CoM (its force only).
+    acts at the body's CoM (its force only). ``on_tick`` is called after every MPC tick with the
+    measurement it ran on and its command (for recording).
     """
     results = []
     step, controller = backend.step, stack.controller
@@ -46,6 +48,8 @@ def run_servo_loop(
         command = stack.step(measurement)
         if controller.last_command is not before:
             results.append(controller.last_command.mpc)
+            if on_tick is not None:
+                on_tick(measurement, controller.last_command)
         wrench = None if disturbance is None else disturbance(measurement.t_s)
         measurement = step(command, None if wrench is None else wrench.force_world)
     return measurement, results
@@ -76,6 +80,8 @@ class HeldForceLoop:
         sim: the plant.
         steps_per_tick: physics steps per MPC period.
         disturbance: wrench on the body over time, or None.
+        on_tick: called after every MPC tick with its time [s], the plant's state and the command
+            (for recording), or None.
     """
 
     def __init__(
@@ -84,9 +90,10 @@ class HeldForceLoop:
         sim: SRBSimulator,
         steps_per_tick: int,
         disturbance: Disturbance | None = None,
+        on_tick: Callable[[float, BodyState, LocomotionCommand], None] | None = None,
     ) -> None:
         self.planner, self.sim, self.steps_per_tick = planner, sim, int(steps_per_tick)
-        self.disturbance = disturbance
+        self.disturbance, self.on_tick = disturbance, on_tick
         self.step_count = 0
         self._next_tick_step = 0
         self._command: LocomotionCommand | None = None
@@ -103,6 +110,8 @@ class HeldForceLoop:
             if self.step_count >= self._next_tick_step:
                 self._command = self.planner.update(self.t_s, sim.state, sim.feet)
                 commands.append(self._command)
+                if self.on_tick is not None:
+                    self.on_tick(self.t_s, sim.state, self._command)
                 self._next_tick_step += self.steps_per_tick
             span = min(self._next_tick_step - self.step_count, steps - done)
             times = (self.step_count + np.arange(span)) * dt

@@ -39,8 +39,8 @@ steps differ and Gymnasium's ``check_env`` cannot pass; off by default, and alwa
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
-from dataclasses import replace
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
 
 import gymnasium
 import numpy as np
@@ -56,6 +56,7 @@ from envs.tasks.base import check_command
 from policies.actions import ActionParameterization, action_parameterization
 from rfmpc.errors import ActionError, ConfigError
 from rfmpc.fall import has_fallen
+from rfmpc.locomotion import LocomotionCommand
 from rfmpc.mpc import MPCResult
 from rfmpc.reference import HorizonReference
 from rfmpc.robot import PANTHER
@@ -81,6 +82,32 @@ _STATE_BOUNDS = np.concatenate(
 )
 """Observation bounds before the last action: entries are clipped to these (physical limits well
 beyond normal motion)."""
+
+
+@dataclass(frozen=True)
+class TickSample:
+    """What an MPC tick saw and asked, for evaluation (:attr:`PantherEnv.tick_recorder`).
+
+    Attributes:
+        t_s: time of the tick [s].
+        truth: the true body state then, {S}.
+        reference: the horizon reference of the tick (index 0: then).
+        forces_world: (4, 3) the MPC's ground-reaction forces [N] (zero on swing legs).
+        measured_forces_world: (4, 3) the simulator's contact forces on the feet [N] (PyBullet: its
+            contact points; SRB plant: the forces the ground transmits).
+        stance: (4,) bool, the legs the controller had in stance.
+        solve_ms: wall-clock time of the MPC update [ms].
+        ok: the tick's QP solved (else the MPC's fallback forces).
+    """
+
+    t_s: float
+    truth: BodyState
+    reference: HorizonReference
+    forces_world: np.ndarray
+    measured_forces_world: np.ndarray
+    stance: np.ndarray
+    solve_ms: float
+    ok: bool
 
 
 def _checked_push(push) -> Push | None:
@@ -211,6 +238,8 @@ class PantherEnv(gymnasium.Env):
         """The simulated robot, the backend (:class:`envs.pybullet_backend.PyBulletBackend` or
         :class:`envs.srb_backend.SRBBackend`), made at the first reset."""
         self._viewer = None
+        self.tick_recorder: Callable[[TickSample], None] | None = None
+        """Called with a :class:`TickSample` after every MPC tick while set (evaluation)."""
 
     def _stack_config(self, command: np.ndarray) -> StackConfig:
         gains = "exp" if self.backend == "pybullet" else "sim"
@@ -313,14 +342,33 @@ class PantherEnv(gymnasium.Env):
 
     def _advance_pybullet(self, steps: int) -> list[MPCResult]:
         disturbance = None if self.push is None else self.push.wrench_at
+        on_tick = None if self.tick_recorder is None else self._record_servo_tick
         self._measurement, results = run_servo_loop(
-            self.stack, self.plant, self._measurement, steps, disturbance
+            self.stack, self.plant, self._measurement, steps, disturbance, on_tick
         )
         return results
+
+    def _record_servo_tick(self, measurement: Measurement, command: LocomotionCommand) -> None:
+        self.tick_recorder(
+            TickSample(
+                measurement.t_s, measurement.ground_truth, command.reference, command.mpc.forces_world,
+                self.plant.contact_forces_world(), self.stack.in_stance(measurement.t_s),
+                1e3 * command.mpc.total_time_s, command.mpc.ok,
+            )
+        )  # fmt: skip
+
+    def _record_srb_tick(self, t_s: float, state: BodyState, command: LocomotionCommand) -> None:
+        stance = self.stack.in_stance(t_s)
+        applied = self.plant.sim.transmitted(np.where(stance[:, None], command.mpc.forces_world, 0.0))
+        self.tick_recorder(
+            TickSample(t_s, state, command.reference, command.mpc.forces_world, applied, stance,
+                       1e3 * command.mpc.total_time_s, command.mpc.ok)
+        )  # fmt: skip
 
     def _advance_srb(self, steps: int) -> list[MPCResult]:
         """The decision's last physics step runs alone: the joint rates are the inverse-kinematics
         angles' difference over it."""
+        self._loop.on_tick = None if self.tick_recorder is None else self._record_srb_tick
         commands = self._loop.run(steps - 1)
         q_before = self.plant.joint_angles()
         commands += self._loop.run(1)

@@ -118,6 +118,18 @@ class PyBulletBackend:
         quaternion, gyro, accel = self._imu.read(state.body, state.quaternion_wxyz, acceleration_world)
         return Measurement(self.t_s, state.q, state.dq, quaternion, gyro, accel, None, state.body)
 
+    def contact_forces_world(self) -> np.ndarray:
+        """(4, 3) contact forces on the feet FL, FR, HL, HR [N] in {S}: the simulator's contact points of
+        the latest step (ground and scenery), normal force plus both friction components."""
+        sim, forces = self.sim, np.zeros((4, 3))
+        legs = {link: leg for leg, link in enumerate(sim.foot_ids)}
+        for contact in sim.client.getContactPoints(bodyA=sim.body_id):
+            leg = legs.get(contact[3])
+            if leg is not None:
+                normal, friction_1, friction_2 = (np.asarray(contact[i]) for i in (7, 11, 13))
+                forces[leg] += contact[9] * normal + contact[10] * friction_1 + contact[12] * friction_2
+        return forces
+
     def camera_image(self, target_world: np.ndarray) -> np.ndarray:
         """(240, 320, 3) uint8 frame of the scene (TinyRenderer)."""
         return self.sim.camera_image(target_world)

@@ -39,7 +39,7 @@ def hand_made_trace() -> dict:
         "yaw_rate_ref": np.array([0.0, 0.0, 0.0, -0.1]),
         "forces_world": np.zeros((4, 4, 3)),
         "mpc_solve_ms": np.array([1.0, 2.0, 3.0, 4.0]),
-        "qp_failures": np.array([0, 1, 0, 2]),
+        "qp_failures": np.array([0, 1, 0, 1]),
         "step_wall_s": np.full(4, 0.25),
         "p_start_world": np.array([0.0, 0.0, 0.2]),
         "decision_period_s": np.float64(0.5),
@@ -55,7 +55,7 @@ def test_tracking_metrics_of_a_hand_made_trace():
     assert m["max_yaw_rate_error_radps"] == pytest.approx(0.3)
     assert m["mean_yaw_rate_error_radps"] == pytest.approx(0.3 / 4)
     assert m["mean_mpc_solve_ms"] == pytest.approx(2.5) and m["max_mpc_solve_ms"] == pytest.approx(4.0)
-    assert m["qp_failures"] == 3 and m["steps"] == 4
+    assert m["qp_failures"] == 2 and m["steps"] == 4
     assert m["seconds_simulated"] == pytest.approx(2.0)
     assert m["sim_seconds_per_wall_second"] == pytest.approx(2.0)  # 2 s simulated in 1 s of steps
     assert m["displacement_xy_m"] == pytest.approx(math.sqrt(2.0))
@@ -85,7 +85,7 @@ def test_non_finite_samples_are_skipped_and_written_as_null():
     assert math.isnan(m["mean_mpc_solve_ms"])
     written = json.loads(json.dumps(_jsonable({"survived": np.bool_(False), **m}), allow_nan=False))
     assert written["mean_mpc_solve_ms"] is None and written["survived"] is False
-    assert written["qp_failures"] == 3
+    assert written["qp_failures"] == 2
 
 
 # --- the CLI on short episodes --------------------------------------------------------------------
@@ -106,7 +106,7 @@ def test_srb_trot_writes_sane_metrics_plots_and_trace(srb_trot):
     written = json.loads((out / "metrics.json").read_text())
     assert written == metrics
     assert set(REQUIRED_KEYS) <= set(written)
-    assert written["survived"] is True and written["steps"] == 50
+    assert written["survived"] is True and written["steps"] == 50 and written["task"] == "trot"
     assert written["backend"] == "srb" and written["command"] == [0.5, 0.0, 0.0] and written["push"] is None
     assert 0.0 < written["mean_vel_error_mps"] < 0.1  # measured 0.041-0.054 (2 s, seed 0); target 0.1
     assert written["mean_vel_error_mps"] <= written["max_vel_error_mps"] < 0.2  # measured 0.085-0.117
@@ -118,11 +118,21 @@ def test_srb_trot_writes_sane_metrics_plots_and_trace(srb_trot):
     for name in PLOTS:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     trace = np.load(out / "trace.npz")
-    assert trace["t"].shape == (50,) and trace["t"][-1] == pytest.approx(2.0)
-    assert trace["forces_world"].shape == (50, 4, 3) and trace["orientation_error"].shape == (50, 3)
-    # The legs carry the weight: the MPC's fz summed over the legs averages M g.
+    assert trace["t"].shape == (200,) and trace["t"][-1] == pytest.approx(1.99)  # 100 Hz MPC ticks
+    assert trace["forces_world"].shape == (200, 4, 3) and trace["orientation_error"].shape == (200, 3)
+    # The legs carry the weight: the MPC's fz summed over the legs averages M g; the plant's
+    # transmitted forces are the commanded ones (friction 1 is not reached).
     weight = PANTHER.mass_kg * 9.81
     assert trace["forces_world"][:, :, 2].sum(axis=1).mean() == pytest.approx(weight, rel=0.05)
+    np.testing.assert_allclose(
+        trace["measured_forces_world"], trace["forces_world"] * trace["stance"][..., None]
+    )
+    # the return and the reward terms are the environment's
+    assert written["episode_return"] == pytest.approx(sum(written["reward_terms"].values()))
+    assert written["episode_return"] == pytest.approx(trace["reward"].sum()) and trace["reward"].shape == (
+        50,
+    )
+    assert written["reward_terms"]["alive"] == pytest.approx(0.2 * 50)
 
 
 def test_a_lateral_push_raises_the_velocity_error(srb_trot, tmp_path_factory):
@@ -167,6 +177,11 @@ def test_pybullet_trot_runs(tmp_path_factory):
         ["--push-N", "20", "--push-at", "-1"],
         ["--push-at", "1"],  # no --push-N
         ["--policy", "no/such/model.zip"],
+        ["--seed", "-3"],
+        ["--seed", "1.5"],
+        ["--push-N", "20", "--push-at", "50"],  # after the 1 s run
+        ["--command", "100", "0", "0"],
+        ["--command", "0", "0", "50"],
         ["--backend", "mujoco"],
         ["--command", "0.5", "0.0"],
         ["--friction", "0"],
@@ -174,12 +189,35 @@ def test_pybullet_trot_runs(tmp_path_factory):
     ],
 )
 def test_bad_arguments_exit_with_a_usage_error(bad, tmp_path, capsys):
-    base = ["--env", "Panther/Trot-v0", "--seconds", "1", "--out", str(tmp_path), "--backend", "srb"]
+    out = tmp_path / "run"
+    base = ["--env", "Panther/Trot-v0", "--seconds", "1", "--out", str(out), "--backend", "srb"]
     with pytest.raises(SystemExit) as exit_info:
         main(base + bad)  # a repeated option's last value wins
     assert exit_info.value.code == 2
-    assert "error" in capsys.readouterr().err
-    assert not (tmp_path / "metrics.json").exists()
+    err = capsys.readouterr().err
+    assert "error" in err and "Traceback" not in err
+    assert not out.exists()  # nothing written, not even the folder
+
+
+def test_out_naming_a_file_or_a_text_policy_is_refused(tmp_path, capsys):
+    existing = tmp_path / "taken.txt"
+    existing.write_text("mine")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--env", "Panther/Trot-v0", "--seconds", "1", "--backend", "srb", "--out", str(existing)])
+    assert exit_info.value.code == 2 and "is a file" in capsys.readouterr().err
+    assert existing.read_text() == "mine"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--env", "Panther/Trot-v0", "--seconds", "1", "--backend", "srb", "--policy", str(existing),
+              "--out", str(tmp_path / "run")])  # fmt: skip
+    assert exit_info.value.code == 2 and not (tmp_path / "run").exists()
+
+
+def test_a_pose_run_leads_with_the_pose_error(tmp_path, capsys):
+    metrics = main(["--env", "Panther/Pose-v0", "--backend", "srb", "--seconds", "1.5", "--command", "0.02",
+                    "0.2", "0.1", "--out", str(tmp_path)])  # fmt: skip
+    printed = capsys.readouterr().out
+    assert printed.splitlines()[1].startswith("  pose error after 1 s") and "velocity error" not in printed
+    assert metrics["max_pose_error_settled_rad"] < 0.01 and metrics["max_body_tilt_rad"] > 0.15
 
 
 @pytest.mark.parametrize("env_id", sorted(i for i in gymnasium.registry if i.startswith("Panther/")))
