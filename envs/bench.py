@@ -14,7 +14,7 @@ seeded episode each time) and reported by the median run, every run's rate liste
 shared host single runs scatter by tens of percent. It prints a table, or with ``--json`` one object
 ``{"pybullet": {"steps_per_s": .., "sim_s_per_wall_s": .., "sim_s_per_wall_s_runs": [..]}, "srb":
 {..}, "pybullet_ground_truth": {..}, "machine": ".."}``.
-Targets (issue 4): pybullet >= 2 simulated seconds per wall second, srb >= 10.
+Targets: pybullet >= 2 simulated seconds per wall second, srb >= 10.
 """
 
 from __future__ import annotations
@@ -22,20 +22,23 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 
 import gymnasium
 import numpy as np
+from tqdm import tqdm
 
 import envs  # noqa: F401 - registers the ids
 
 TARGETS = {"pybullet": 2.0, "srb": 10.0}
 
 
-def measure(backend: str, seconds: float, seed: int = 0, repeats: int = 1, **options) -> dict:
+def measure(backend: str, seconds: float, seed: int = 0, repeats: int = 1, progress=None, **options) -> dict:
     """Step ``Panther/Trot-v0`` on ``backend`` for ``seconds`` of simulated time with zero actions,
     ``repeats`` times from the same seeded reset, in one env (``options``: more keyword arguments of
-    the env); the median run's rates and every run's simulated seconds per wall second."""
+    the env); the median run's rates and every run's simulated seconds per wall second. ``progress``
+    (a tqdm bar) advances after each run."""
     env = gymnasium.make("Panther/Trot-v0", backend=backend, **options)
     decision_s = env.unwrapped.decision_period_s
     steps = max(1, round(seconds / decision_s))
@@ -49,6 +52,8 @@ def measure(backend: str, seconds: float, seed: int = 0, repeats: int = 1, **opt
             if terminated or truncated:
                 raise RuntimeError(f"the baseline trot ended early on {backend}")
         walls.append(time.perf_counter() - start)
+        if progress is not None:
+            progress.update()
     env.close()
     wall = float(np.median(walls))
     return {
@@ -61,7 +66,7 @@ def measure(backend: str, seconds: float, seed: int = 0, repeats: int = 1, **opt
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m envs.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--seconds", type=float, default=8.0, help="simulated seconds per backend (<= 10)")
     parser.add_argument("--repeats", type=int, default=3, help="runs per backend, the median reported")
@@ -70,16 +75,15 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--seconds must be in (0, 10] (one episode)")
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
-    results: dict[str, object] = {
-        backend: measure(backend, args.seconds, repeats=args.repeats) for backend in TARGETS
-    }
-    results["pybullet_ground_truth"] = measure(
-        "pybullet",
-        args.seconds,
-        repeats=args.repeats,
-        state_source="ground_truth",
-        contact_detection="schedule",
-    )
+    quiet = not sys.stderr.isatty()
+    with tqdm(total=3 * args.repeats, desc="envs.bench", unit="run", leave=False, disable=quiet) as bar:
+        results: dict[str, object] = {
+            backend: measure(backend, args.seconds, repeats=args.repeats, progress=bar) for backend in TARGETS
+        }
+        results["pybullet_ground_truth"] = measure(
+            "pybullet", args.seconds, repeats=args.repeats, progress=bar, state_source="ground_truth",
+            contact_detection="schedule",
+        )  # fmt: skip
     results["machine"] = f"{platform.processor() or platform.machine()}, {platform.python_version()}"
     if args.json:
         print(json.dumps(results))

@@ -32,6 +32,7 @@ from rfmpc.foothold import CODE_FOOTHOLD_GAIN
 from rfmpc.gait import WALKING_TROT, GaitSchedule
 from rfmpc.locomotion import LocomotionController
 from rfmpc.mpc import RFMPC
+from rfmpc.progress import Progress
 from rfmpc.qp_sparse import first_step_forces, sparse_qp_at_operating_point
 from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference
 from rfmpc.reference_sources import RampReference
@@ -118,10 +119,13 @@ def _timed(update, points: list[OperatingPoint]) -> tuple[list[float], np.ndarra
     return times, np.asarray(forces)
 
 
-def benchmark_horizon(horizon: int, ticks: int) -> dict[str, float]:
-    """Time ours and naive over the same ``ticks`` operating points at horizon N."""
+def benchmark_horizon(horizon: int, ticks: int, progress: Progress | None = None) -> dict[str, float]:
+    """Time ours and naive over the same ``ticks`` operating points at horizon N (``progress``
+    advances once per stage: the trot, ours, naive, naive at default tolerances)."""
     config = replace(SIM_TROT_WALK, horizon=horizon)
     points = trot_operating_points(config, ticks)
+    stage = progress.update if progress is not None else lambda note: None
+    stage(f"N{horizon}: ours")
     mpc = RFMPC(config, PANTHER)
 
     def ours(point: OperatingPoint) -> np.ndarray:
@@ -131,8 +135,11 @@ def benchmark_horizon(horizon: int, ticks: int) -> dict[str, float]:
         return result.forces_world if result.ok else np.full((4, 3), np.nan)
 
     ours_s, ours_forces = _timed(ours, points)
+    stage(f"N{horizon}: naive")
     naive_s, naive_forces = _timed(lambda p: naive_update(config, p, **CLARABEL_AGREEMENT_OPTIONS), points)
+    stage(f"N{horizon}: naive at default tolerances")
     default_s, default_forces = _timed(lambda p: naive_update(config, p), points)
+    stage("")
     ours_p50, ours_p99 = _percentiles_us(ours_s)
     naive_p50, naive_p99 = _percentiles_us(naive_s)
     default_p50, _ = _percentiles_us(default_s)
@@ -152,16 +159,32 @@ def benchmark_horizon(horizon: int, ticks: int) -> dict[str, float]:
     }
 
 
+MIN_TICKS = 200
+"""Fewest operating points a run replays: a p99 needs a few hundred samples, and the trot needs
+that long to pass both stance patterns many times."""
+
+
+def measure(ticks: int) -> dict:
+    """Both horizons over ``ticks`` operating points, and the machine (the ``--json`` object)."""
+    with Progress(8, "rfmpc.bench") as progress:
+        results: dict = {f"N{n}": benchmark_horizon(n, ticks, progress) for n in (6, 10)}
+    results["machine"] = f"{platform.processor() or platform.machine()}, {platform.python_version()}"
+    return results
+
+
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point: print a table, or one JSON object with ``--json``."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m rfmpc.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    parser.add_argument("--ticks", type=int, default=300, help="operating points per horizon (>= 200)")
+    parser.add_argument(
+        "--ticks", type=int, default=300, help=f"operating points per horizon (>= {MIN_TICKS}, default 300)"
+    )
     args = parser.parse_args(argv)
-    if args.ticks < 1:
-        parser.error("--ticks must be positive")
-    results = {f"N{n}": benchmark_horizon(n, args.ticks) for n in (6, 10)}
-    results["machine"] = f"{platform.processor() or platform.machine()}, {platform.python_version()}"
+    if args.ticks < MIN_TICKS:
+        parser.error(
+            f"--ticks must be >= {MIN_TICKS} (a p99 of fewer samples means little), got {args.ticks}"
+        )
+    results = measure(args.ticks)
     if args.json:
         print(json.dumps(results))
         return
