@@ -498,7 +498,7 @@ def _summary(metrics: dict, task: str) -> str:
     return "\n".join([head, *lines])
 
 
-def main(argv: list[str] | None = None) -> dict:
+def evaluate(argv: list[str] | None = None) -> dict:
     """Run the evaluation of the command line ``argv``; returns the metrics written to metrics.json."""
     args = parse_args(argv)
     try:
@@ -553,5 +553,11 @@ def main(argv: list[str] | None = None) -> dict:
     return metrics
 
 
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point (``python -m train.evaluate``, ``rfmpc-evaluate``): exit status 0."""
+    evaluate(argv)
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -24,6 +24,8 @@ class CrawlTask:
     default_command: tuple[float, float, float] = (0.0, 0.2, 0.0)
     reward_weights: dict[str, float] = field(default_factory=lambda: {**LOCOMOTION_WEIGHTS, "alive": 1.0})
     fall_limits: FallLimits = LOCOMOTION_FALL
+    command_names: tuple[str, str, str] = ("vx [m/s]", "vy [m/s]", "yaw rate [rad/s]")
+    command_limits: tuple = ((-0.5, 0.5), (-0.5, 0.5), (-1.0, 1.0))
 
     def world(self, platform_motion: RockingMotion | None) -> World:
         return World()

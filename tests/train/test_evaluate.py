@@ -11,7 +11,8 @@ import pytest
 import envs  # noqa: F401 - registers the ids
 from rfmpc import so3
 from rfmpc.robot import PANTHER
-from train.evaluate import REQUIRED_KEYS, _jsonable, main, orientation_error, tracking_metrics
+from train.evaluate import REQUIRED_KEYS, _jsonable, orientation_error, tracking_metrics
+from train.evaluate import evaluate as main
 
 PLOTS = ("velocity.png", "orientation.png", "grf.png")
 
