@@ -14,7 +14,13 @@ beside a checkpoint, with ``norm_obs``), the normalisation ``clip((obs - mean) /
 
 Load it with :func:`load_policy` or ``torch.jit.load(path)`` (libtorch in C++ as well);
 ``policy.json`` in its extra files holds the observation and action sizes, the action bounds, whether
-observations are normalised, and the source model.
+observations are normalised, the source model and what the model was trained on (``training``: the
+env id, task, backend and action parameterisation :mod:`train.ppo` stores in the zip, or null).
+
+Bad input (a missing ``--model``, a file that is not a stable-baselines3 PPO zip, unreadable or
+mismatched ``--vecnormalize`` statistics, an ``--out`` that is a folder or the model itself) exits
+with status 2 and a one-line message on stderr; the module is written to a temporary file and
+renamed, so nothing is left half-written.
 """
 
 from __future__ import annotations
@@ -27,16 +33,94 @@ import pickle
 import re
 import sys
 import warnings
+import zipfile
 from contextlib import contextmanager
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from torch import nn
+
+from rfmpc.errors import ConfigError
 
 CHECKPOINT_PREFIX = "ppo"
 VECNORMALIZE_NAME = "vecnormalize.pkl"
 METADATA_NAME = "policy.json"
+TRAINING_METADATA_ATTRIBUTE = "panther_metadata"
+"""Attribute of an SB3 model (saved in its zip's ``data``) with what :mod:`train.ppo` trained it on."""
+
+
+class PolicyFileError(ConfigError):
+    """A policy file (SB3 zip, VecNormalize statistics) is missing, unreadable or of the wrong kind.
+
+    A ``ValueError`` with a one-line message naming the path as the user gave it.
+    """
+
+
+def one_line(message: object) -> str:
+    """``message`` as a single line (runs of whitespace, newlines included, become one space)."""
+    return " ".join(str(message).split())
+
+
+class OneLineArgumentParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line on stderr, ``PROG: error: MESSAGE``, exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
+
+
+def resolve_model_path(path: str | os.PathLike) -> Path:
+    """The SB3 zip ``path`` names: ``path`` itself, or ``path + ".zip"`` (SB3's own convention).
+
+    Raises:
+        PolicyFileError: neither is a file (the message names ``path`` as given).
+    """
+    given = Path(path)
+    if given.is_file():
+        return given
+    with_suffix = Path(f"{os.fspath(path)}.zip")
+    if given.suffix != ".zip" and with_suffix.is_file():
+        return with_suffix
+    if given.is_dir():
+        raise PolicyFileError(f"{os.fspath(path)} is a directory, not a stable-baselines3 PPO zip")
+    raise PolicyFileError(f"{os.fspath(path)} does not exist")
+
+
+def load_ppo(path: str | os.PathLike):
+    """The SB3 PPO saved at ``path`` (see :func:`resolve_model_path`), on the CPU, without an env.
+
+    Raises:
+        PolicyFileError: a missing file, or one that is not a stable-baselines3 PPO zip.
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    resolved = resolve_model_path(path)
+    shown = os.fspath(path)
+    try:
+        with zipfile.ZipFile(resolved) as archive:
+            names = set(archive.namelist())
+    except (zipfile.BadZipFile, OSError):
+        raise PolicyFileError(f"{shown} is not a stable-baselines3 PPO zip (not a zip file)") from None
+    if not {"data", "policy.pth"} <= names:
+        raise PolicyFileError(
+            f"{shown} is not a stable-baselines3 PPO zip (no 'data' and 'policy.pth' in it)"
+        )
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # e.g. SB3's version-mismatch notes
+            model = PPO.load(resolved, device="cpu")
+    except Exception as error:  # whatever SB3 or cloudpickle raise on a foreign zip
+        raise PolicyFileError(
+            f"{shown} is not a loadable stable-baselines3 PPO zip ({type(error).__name__}: {one_line(error)})"
+        ) from None
+    if not isinstance(model.policy, ActorCriticPolicy):
+        raise PolicyFileError(
+            f"{shown} holds a {type(model.policy).__name__}, not an SB3 actor-critic policy"
+        )
+    return model
 
 
 @contextmanager
@@ -88,6 +172,8 @@ class DeterministicActor(nn.Module):
         super().__init__()
         if getattr(policy, "use_sde", False) or getattr(policy, "squash_output", False):
             raise ValueError("gSDE / squashed policies are not supported: export a plain Gaussian MlpPolicy")
+        if not isinstance(policy.action_space, spaces.Box):
+            raise ValueError(f"only Box action spaces are supported, got {policy.action_space}")
         self.features = copy.deepcopy(policy.pi_features_extractor)
         self.policy_net = copy.deepcopy(policy.mlp_extractor.policy_net)
         self.action_net = copy.deepcopy(policy.action_net)
@@ -112,20 +198,46 @@ class DeterministicActor(nn.Module):
         return torch.maximum(torch.minimum(self.action_net(latent), self.high), self.low)
 
 
-def load_obs_statistics(path: str | os.PathLike | None) -> tuple[np.ndarray, np.ndarray, float, float] | None:
-    """(mean, var, clip_obs, epsilon) of a saved VecNormalize that normalises observations, else None."""
+def load_obs_statistics(
+    path: str | os.PathLike | None, n_obs: int | None = None
+) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+    """(mean, var, clip_obs, epsilon) of a saved VecNormalize that normalises observations, else None
+    (also when ``path`` is None or does not exist).
+
+    Args:
+        path: a ``VecNormalize.save`` pickle.
+        n_obs: if given, the statistics must be for this many observation entries.
+
+    Raises:
+        PolicyFileError: the file is not a readable VecNormalize, or its statistics have the wrong size.
+    """
     if path is None or not Path(path).exists():
         return None
-    with open(path, "rb") as f:
-        stats = pickle.load(f)  # a VecNormalize without its venv (SB3's own save format)
-    if not stats.norm_obs:
-        return None
-    return stats.obs_rms.mean, stats.obs_rms.var, float(stats.clip_obs), float(stats.epsilon)
+    shown = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            stats = pickle.load(f)  # a VecNormalize without its venv (SB3's own save format)
+        norm_obs = bool(stats.norm_obs)
+        if not norm_obs:
+            return None
+        mean, var = (
+            np.asarray(stats.obs_rms.mean, dtype=np.float64),
+            np.asarray(stats.obs_rms.var, dtype=np.float64),
+        )
+        clip_obs, epsilon = float(stats.clip_obs), float(stats.epsilon)
+    except Exception as error:  # unpickling arbitrary bytes raises anything
+        raise PolicyFileError(
+            f"{shown} is not readable VecNormalize statistics ({type(error).__name__}: {one_line(error)})"
+        ) from None
+    if mean.shape != var.shape or mean.ndim != 1 or (n_obs is not None and mean.size != n_obs):
+        expected = f"({n_obs},)" if n_obs is not None else "matching 1-D"
+        raise PolicyFileError(f"{shown} holds statistics of shape {mean.shape}, the model needs {expected}")
+    return mean, var, clip_obs, epsilon
 
 
 def actor_module(model, vecnormalize_path: str | os.PathLike | None = None) -> DeterministicActor:
     """The deterministic actor of an SB3 model (with the observation statistics, if they normalise)."""
-    stats = load_obs_statistics(vecnormalize_path)
+    stats = load_obs_statistics(vecnormalize_path, int(np.prod(model.observation_space.shape)))
     if stats is None:
         return DeterministicActor(model.policy)
     mean, var, clip_obs, epsilon = stats
@@ -140,19 +252,25 @@ def export_policy(
     """Trace the deterministic actor of the PPO model at ``model_path`` and save it to ``out_path``.
 
     Args:
-        model_path: an SB3 PPO ``.zip``.
-        out_path: the TorchScript file to write (parent folders are created).
+        model_path: an SB3 PPO ``.zip`` (or the path without ``.zip``, as SB3 accepts).
+        out_path: the TorchScript file to write (parent folders are created); written to a temporary
+            file beside it and renamed, so a failure leaves no partial file.
         vecnormalize_path: VecNormalize statistics; default :func:`vecnormalize_path_for` the model
             (used only if it exists and normalises observations).
 
     Returns:
         The traced module (as saved).
-    """
-    from stable_baselines3 import PPO
 
+    Raises:
+        PolicyFileError: the model or the statistics are missing (an explicit ``vecnormalize_path``
+            must exist) or unreadable.
+        ValueError: the policy is not a plain Gaussian MLP over a Box action space.
+    """
+    model = load_ppo(model_path)
     if vecnormalize_path is None:
-        vecnormalize_path = vecnormalize_path_for(model_path)
-    model = PPO.load(model_path, device="cpu")
+        vecnormalize_path = vecnormalize_path_for(resolve_model_path(model_path))
+    elif not Path(vecnormalize_path).is_file():
+        raise PolicyFileError(f"{os.fspath(vecnormalize_path)} does not exist")
     actor = actor_module(model, vecnormalize_path)
     n_obs = int(np.prod(model.observation_space.shape))
     example = torch.as_tensor(
@@ -167,24 +285,114 @@ def export_policy(
         "action_low": np.asarray(model.action_space.low).tolist(),
         "action_high": np.asarray(model.action_space.high).tolist(),
         "normalizes_observations": bool(actor.normalize),
+        "training": _jsonable_metadata(getattr(model, TRAINING_METADATA_ATTRIBUTE, None)),
         "input": "(B, observation_size) float32 raw observations",
         "output": "(B, action_size) float32 deterministic action (mean, clipped to the bounds)",
     }
     out = Path(out_path)
+    created = _missing_parents(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with _torchscript_deprecation_silenced():
-        torch.jit.save(traced, str(out), _extra_files={METADATA_NAME: json.dumps(metadata)})
+    partial = out.with_name(f".{out.name}.{os.getpid()}.partial")
+    try:
+        with _torchscript_deprecation_silenced():
+            torch.jit.save(traced, str(partial), _extra_files={METADATA_NAME: json.dumps(metadata)})
+        os.replace(partial, out)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        for folder in created:  # innermost first; only the folders made here, and only if empty
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+        raise
     return traced
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m policies.export``; returns the exit status."""
-    p = argparse.ArgumentParser(prog="python -m policies.export", description=__doc__.split("\n\n")[0])
+def _jsonable_metadata(value):
+    """``value`` if it is JSON-serialisable (the training metadata of a zip), else None."""
+    try:
+        json.dumps(value)
+    except (TypeError, ValueError):
+        return None
+    return value
+
+
+def _missing_parents(path: Path) -> list[Path]:
+    """The ancestors of ``path`` that do not exist yet, innermost first."""
+    missing = []
+    for parent in path.absolute().parents:
+        if parent.exists():
+            break
+        missing.append(parent)
+    return missing
+
+
+def check_output_file(path: str | os.PathLike, option: str = "--out") -> Path:
+    """``path`` as a file to write: not empty, not a directory, its nearest existing ancestor a
+    writable directory. Returns it as a Path.
+
+    Raises:
+        ConfigError: with a one-line message naming ``option``.
+    """
+    text = os.fspath(path)
+    if not text.strip():
+        raise ConfigError(f"{option} must not be empty")
+    out = Path(text)
+    if out.is_dir() or text.endswith(("/", os.sep)):
+        raise ConfigError(
+            f"{option} {text} is a directory; give a file path (e.g. {text.rstrip('/')}/policy.pt)"
+        )
+    check_creatable_parent(out, option)
+    return out
+
+
+def check_creatable_parent(path: Path, option: str) -> None:
+    """The nearest existing ancestor of ``path`` must be a writable directory (so ``mkdir -p`` works).
+
+    Raises:
+        ConfigError: an ancestor is a file, or the directory is not writable.
+    """
+    for parent in path.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(f"{option} {os.fspath(path)}: {parent} is a file, not a directory")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ConfigError(f"{option} {os.fspath(path)}: {parent} is not writable")
+            return
+
+
+def build_parser() -> OneLineArgumentParser:
+    """The command-line interface (see the module docstring)."""
+    p = OneLineArgumentParser(prog="python -m policies.export", description=__doc__.split("\n\n")[0])
     p.add_argument("--model", required=True, help="an SB3 PPO .zip")
     p.add_argument("--out", required=True, help="TorchScript file to write (e.g. DIR/policy.pt)")
     p.add_argument("--vecnormalize", default=None, help="VecNormalize .pkl (default: the one beside --model)")
-    args = p.parse_args(argv)
-    export_policy(args.model, args.out, args.vecnormalize)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m policies.export``; returns the exit status (bad input: SystemExit 2)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        out = check_output_file(args.out)
+        try:
+            model_path = resolve_model_path(args.model)
+            model = load_ppo(model_path)  # a foreign file fails here, before anything is written
+        except PolicyFileError as error:
+            raise PolicyFileError(f"--model {error}") from None
+        if out.exists() and out.resolve() == model_path.resolve():
+            raise ConfigError(f"--out {args.out} is the --model file; give another path")
+        if args.vecnormalize is not None:
+            if not Path(args.vecnormalize).is_file():
+                raise PolicyFileError(f"--vecnormalize {args.vecnormalize} does not exist")
+            try:
+                load_obs_statistics(args.vecnormalize, int(np.prod(model.observation_space.shape)))
+            except PolicyFileError as error:
+                raise PolicyFileError(f"--vecnormalize {error}") from None
+        export_policy(args.model, out, args.vecnormalize)
+    except ValueError as error:  # PolicyFileError, ConfigError, an unsupported policy
+        parser.error(str(error))
     print(f"wrote {args.out}")
     return 0
 

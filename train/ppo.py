@@ -15,7 +15,21 @@ loss statistics per PPO iteration) and ``train_summary.json`` (see :func:`train`
 
 ``--timesteps`` is the *total* number of environment steps (decisions, summed over the ``--n-envs``
 copies); with ``--resume`` training continues from the checkpoint's step count up to that total, with
-the checkpoint's hyperparameters, and appends to the monitor files.
+the checkpoint's hyperparameters, and appends to the monitor files. PPO trains whole rollouts of
+``n_steps x n_envs`` steps: a budget below one rollout is refused, and one that is not a multiple
+is rounded up to the next whole rollout, with a warning on stderr; ``train_summary.json`` records
+both (``timesteps_requested``, ``timesteps``).
+
+Every saved model (``model.zip`` and the checkpoints) carries what it was trained on (env id, task,
+backend, action parameterisation, space shapes; :func:`train.policy_io.policy_metadata`) in the zip,
+and ``model.meta.json`` beside ``model.zip`` holds the same; :func:`train.policy_io.load_policy`
+uses it to refuse a policy on an environment it was not trained for (``--resume`` is checked the
+same way).
+
+**Command line.** Bad input (an unknown ``--env``, a ``--timesteps`` below one rollout, a negative
+``--seed``, a missing or foreign ``--resume`` file, an ``--out`` that is a file, an option out of its
+range) exits with status 2 and one line on stderr, before anything is created. A progress bar
+(tqdm, on stderr) is shown only when stderr is a terminal.
 
 **Why these PPO defaults** (:class:`PPOConfig`; measured on ``Panther/Trot-v0``, srb, 2-core CPU).
 
@@ -57,6 +71,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import sys
@@ -77,13 +92,29 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import envs  # noqa: F401 - registers the Panther ids
-from policies.export import CHECKPOINT_PREFIX, VECNORMALIZE_NAME, load_obs_statistics, vecnormalize_path_for
+from policies.export import (
+    CHECKPOINT_PREFIX,
+    TRAINING_METADATA_ATTRIBUTE,
+    VECNORMALIZE_NAME,
+    OneLineArgumentParser,
+    PolicyFileError,
+    check_creatable_parent,
+    load_obs_statistics,
+    resolve_model_path,
+    vecnormalize_path_for,
+)
+from rfmpc.errors import ConfigError
+from train.policy_io import check_policy_matches, load_model, policy_metadata, read_metadata, write_metadata
 
 DEFAULT_ENV_ID = "Panther/Trot-v0"
 MODEL_NAME = "model.zip"
 SUMMARY_NAME = "train_summary.json"
 LAST_EPISODES = 20
 """Number of most recent episodes averaged in ``train_summary.json``."""
+MAX_SEED = 2**32 - 1
+"""Seeds go to ``numpy.random.seed`` (and env copy ``i`` gets ``seed + i``): 0 .. 2**32 - 1."""
+LOG_STD_RANGE = (-10.0, 2.0)
+"""Accepted ``log_std_init``: a standard deviation of 4.5e-5 .. 7.4 (the actions live in [-1, 1])."""
 
 
 @dataclass(frozen=True)
@@ -149,6 +180,33 @@ class PPOConfig:
                 f"n_steps * n_envs = {self.n_steps * self.n_envs} must be a multiple of batch_size "
                 f"{self.batch_size} (no truncated minibatches)"
             )
+        if not 0 <= self.seed <= MAX_SEED - (self.n_envs - 1):
+            raise ValueError(
+                f"seed must be in [0, {MAX_SEED - (self.n_envs - 1)}] for {self.n_envs} envs, got {self.seed}"
+            )
+        if not (math.isfinite(self.learning_rate) and 0.0 < self.learning_rate <= 1.0):
+            raise ValueError(f"learning_rate must be in (0, 1], got {self.learning_rate}")
+        if not (
+            math.isfinite(self.log_std_init) and LOG_STD_RANGE[0] <= self.log_std_init <= LOG_STD_RANGE[1]
+        ):
+            raise ValueError(f"log_std_init must be in {list(LOG_STD_RANGE)}, got {self.log_std_init}")
+        if self.resume is None and self.total_timesteps < self.rollout_steps:
+            raise ValueError(
+                f"total_timesteps {self.total_timesteps} is less than one PPO rollout of n_steps * n_envs = "
+                f"{self.rollout_steps} steps"
+            )
+
+    @property
+    def rollout_steps(self) -> int:
+        """Environment steps of one PPO rollout (``n_steps`` per copy, summed over ``n_envs``)."""
+        return self.n_steps * self.n_envs
+
+
+def planned_timesteps(total_timesteps: int, start_timesteps: int, rollout_steps: int) -> int:
+    """Steps SB3's PPO actually trains to reach ``total_timesteps`` from ``start_timesteps``: whole
+    rollouts, so the remainder rounded up to a multiple of ``rollout_steps`` (0 if nothing remains)."""
+    remaining = total_timesteps - start_timesteps
+    return math.ceil(remaining / rollout_steps) * rollout_steps if remaining > 0 else 0
 
 
 # --- environments ---------------------------------------------------------------------------------
@@ -229,6 +287,39 @@ class TimingCallback(BaseCallback):
         return True
 
 
+class StderrProgressBar(BaseCallback):
+    """A tqdm progress bar of the environment steps on stderr (SB3's own bar draws with rich on
+    stdout, where the run summary goes).
+
+    Args:
+        total: the steps this ``learn`` call will train (:func:`planned_timesteps`).
+        stream: where to draw it (default ``sys.stderr``).
+    """
+
+    def __init__(self, total: int, stream=None) -> None:
+        super().__init__()
+        self.total, self.stream = int(total), stream
+        self._bar = None
+
+    def _on_training_start(self) -> None:
+        try:
+            from tqdm import tqdm
+        except ImportError:  # tqdm comes with the sim extras; without it, no bar
+            return
+        stream = self.stream if self.stream is not None else sys.stderr
+        self._bar = tqdm(total=self.total, file=stream, unit="step", desc="PPO", dynamic_ncols=True)
+
+    def _on_step(self) -> bool:
+        if self._bar is not None:
+            self._bar.update(self.training_env.num_envs)
+        return True
+
+    def _on_training_end(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
 def build_model(config: PPOConfig, venv):
     """A new SB3 PPO (MlpPolicy) on ``venv`` with ``config``'s hyperparameters (CPU)."""
     policy_kwargs = {
@@ -257,17 +348,26 @@ def build_model(config: PPOConfig, venv):
     )
 
 
-def train(config: PPOConfig):
+def train(config: PPOConfig, progress_bar: bool = False, progress_stream=None):
     """Train (or resume) PPO as ``config`` says and write the run into ``config.out_dir``.
 
-    ``train_summary.json`` holds: ``timesteps`` (the model's total), ``timesteps_this_run``,
+    ``model.zip`` and every checkpoint carry :func:`train.policy_io.policy_metadata` of the training
+    env (in the zip); ``model.meta.json`` beside ``model.zip`` holds the same.
+
+    ``train_summary.json`` holds: ``timesteps`` (the model's total, whole rollouts),
+    ``timesteps_requested`` (``config.total_timesteps``), ``rollout_steps``, ``timesteps_this_run``,
     ``wall_time_s``, ``steps_per_s`` (this run's steps over its wall time, updates included),
     ``rollout_steps_per_s`` (env steps + policy inference only), ``update_time_s``, ``episodes``
     (finished in this run), ``mean_return_last`` / ``mean_length_last`` (raw return and length of
     this run's last :data:`LAST_EPISODES` episodes, from the Monitor), ``last_losses`` (the final PPO
-    update's statistics), ``config``, ``ppo`` (the model's effective hyperparameters) and ``versions``.
-    Resuming keeps the earlier ``progress.csv`` as ``progress_until_<N>.csv`` and appends to the
-    monitor files.
+    update's statistics), ``config``, ``ppo`` (the model's effective hyperparameters), ``policy`` (the
+    metadata above) and ``versions``. Resuming keeps the earlier ``progress.csv`` as
+    ``progress_until_<N>.csv`` and appends to the monitor files.
+
+    Args:
+        config: the run.
+        progress_bar: draw a tqdm bar of the steps (the command line does when stderr is a terminal).
+        progress_stream: where the bar goes (default ``sys.stderr``).
 
     Returns:
         The trained :class:`stable_baselines3.PPO` (its env is the training VecEnv).
@@ -281,7 +381,10 @@ def train(config: PPOConfig):
         model = PPO.load(config.resume, env=venv, device="cpu", seed=config.seed)
     else:
         model = build_model(config, venv)
+    metadata = policy_metadata(_first_env(venv), config.env_id)
+    setattr(model, TRAINING_METADATA_ATTRIBUTE, metadata)  # saved in the zip, checkpoints included
     start_steps = model.num_timesteps
+    rollout = model.n_steps * model.n_envs
     if resuming and (out / "progress.csv").exists():  # SB3's CSV logger would overwrite it
         (out / "progress.csv").replace(out / f"progress_until_{start_steps}.csv")
     model.set_logger(configure(str(out), ["csv", "stdout"] if config.verbose else ["csv"]))
@@ -297,6 +400,12 @@ def train(config: PPOConfig):
                 save_vecnormalize=True,
             )
         )
+    if progress_bar and remaining > 0:
+        callbacks.append(
+            StderrProgressBar(
+                planned_timesteps(config.total_timesteps, start_steps, rollout), progress_stream
+            )
+        )
     started = time.perf_counter()
     if remaining > 0:
         callback = CallbackList(callbacks)
@@ -306,6 +415,7 @@ def train(config: PPOConfig):
     model.logger.record("time/total_timesteps", model.num_timesteps)
     model.logger.dump(model.num_timesteps)  # the final update's losses (SB3 logs before each update)
     model.save(out / MODEL_NAME)
+    write_metadata(out / MODEL_NAME, metadata)
     vecnormalize = model.get_vec_normalize_env()
     if vecnormalize is not None:
         vecnormalize.save(str(out / VECNORMALIZE_NAME))
@@ -315,6 +425,8 @@ def train(config: PPOConfig):
         "env_id": config.env_id,
         "backend": config.backend,
         "timesteps": int(model.num_timesteps),
+        "timesteps_requested": int(config.total_timesteps),
+        "rollout_steps": int(rollout),
         "timesteps_this_run": int(steps_this_run),
         "wall_time_s": wall_s,
         "steps_per_s": steps_this_run / wall_s if wall_s > 0 else None,
@@ -327,10 +439,16 @@ def train(config: PPOConfig):
         "last_losses": last_losses,
         "config": _jsonable(asdict(config)),
         "ppo": _effective_hyperparameters(model),
+        "policy": metadata,
         "versions": _versions(),
     }
     (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")
     return model
+
+
+def _first_env(venv) -> gymnasium.Env:
+    """Copy 0 of a (possibly VecNormalize-wrapped) DummyVecEnv."""
+    return (venv.unwrapped if hasattr(venv, "unwrapped") else venv).envs[0]
 
 
 def _episode_stats(venv) -> tuple[list[float], list[int]]:
@@ -427,21 +545,94 @@ def _load_obs_normalizer(path):
 
 
 # --- command line ---------------------------------------------------------------------------------
+def _int_at_least(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {value}")
+        return value
+
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_SEED}], got {text!r}") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_SEED}], got {value}")
+    return value
+
+
+def _float_in(low: float, high: float, low_open: bool = False):
+    interval = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number in {interval}, got {text!r}") from None
+        inside = (value > low if low_open else value >= low) and value <= high
+        if not (math.isfinite(value) and inside):
+            raise argparse.ArgumentTypeError(f"must be a number in {interval}, got {text}")
+        return value
+
+    parse.__name__ = f"number in {interval}"
+    return parse
+
+
+def panther_env_ids() -> list[str]:
+    """The registered ``Panther/*`` Gymnasium ids, sorted."""
+    return sorted(i for i in gymnasium.registry if i.startswith("Panther/"))
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The command-line interface (see the module docstring)."""
-    p = argparse.ArgumentParser(prog="python -m train.ppo", description=__doc__.split("\n\n")[0])
+    """The command-line interface (see the module docstring); its errors are one line, exit 2."""
+    p = OneLineArgumentParser(prog="python -m train.ppo", description=__doc__.split("\n\n")[0])
     p.add_argument("--env", default=DEFAULT_ENV_ID, help="a registered Panther/* Gymnasium id")
     p.add_argument("--backend", default="srb", choices=("srb", "pybullet"))
-    p.add_argument("--timesteps", type=int, required=True, help="total environment steps (decisions)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="output directory (under runs/)")
-    p.add_argument("--n-envs", type=int, default=1, help="environment copies (DummyVecEnv)")
-    p.add_argument("--checkpoint-every", type=int, default=10_000, help="env steps per checkpoint; 0: none")
+    p.add_argument(
+        "--timesteps",
+        type=_int_at_least(1),
+        required=True,
+        help="total environment steps (decisions), at least one rollout (--n-steps x --n-envs)",
+    )
+    p.add_argument("--seed", type=_seed, default=0, help=f"0 .. {MAX_SEED}")
+    p.add_argument("--out", required=True, help="output directory (under runs/); created")
+    p.add_argument("--n-envs", type=_int_at_least(1), default=1, help="environment copies (DummyVecEnv)")
+    p.add_argument(
+        "--checkpoint-every", type=_int_at_least(0), default=10_000, help="env steps per checkpoint; 0: none"
+    )
     p.add_argument("--resume", default=None, help="a saved model .zip to continue training")
-    p.add_argument("--log-std-init", type=float, default=PPOConfig.log_std_init)
-    p.add_argument("--n-steps", type=int, default=PPOConfig.n_steps, help="rollout length per env copy")
-    p.add_argument("--batch-size", type=int, default=PPOConfig.batch_size)
-    p.add_argument("--learning-rate", type=float, default=PPOConfig.learning_rate)
+    p.add_argument(
+        "--log-std-init",
+        type=_float_in(*LOG_STD_RANGE),
+        default=PPOConfig.log_std_init,
+        help=f"initial log std of the Gaussian policy, in {list(LOG_STD_RANGE)}",
+    )
+    p.add_argument(
+        "--n-steps",
+        type=_int_at_least(2),
+        default=PPOConfig.n_steps,
+        help="rollout length per env copy (>= 2)",
+    )
+    p.add_argument(
+        "--batch-size",
+        type=_int_at_least(2),
+        default=PPOConfig.batch_size,
+        help="minibatch size (>= 2), a divisor of --n-steps x --n-envs",
+    )
+    p.add_argument(
+        "--learning-rate",
+        type=_float_in(0.0, 1.0, low_open=True),
+        default=PPOConfig.learning_rate,
+        help="in (0, 1]",
+    )
     p.add_argument("--normalize-obs", action="store_true", help="also normalise observations (VecNormalize)")
     p.add_argument("--no-normalize-reward", action="store_true", help="train on raw rewards")
     p.add_argument("--verbose", type=int, default=1, choices=(0, 1))
@@ -470,10 +661,106 @@ def config_from_args(args: argparse.Namespace) -> PPOConfig:
     )
 
 
+def check_args(args: argparse.Namespace) -> tuple[PPOConfig, str | None]:
+    """Check the parsed arguments against each other, the registry and the file system, creating
+    nothing. Returns the config (``resume`` resolved to the zip's path) and a warning line, or None.
+
+    Raises:
+        ConfigError: one-line message naming the options at fault.
+    """
+    ids = panther_env_ids()
+    if args.env not in ids:
+        raise ConfigError(f"--env must be one of {', '.join(ids)}, got {args.env!r}")
+    if args.seed > MAX_SEED - (args.n_envs - 1):
+        raise ConfigError(
+            f"--seed {args.seed} + --n-envs {args.n_envs} - 1 exceeds {MAX_SEED} (env copy i uses seed + i)"
+        )
+    check_output_dir(args.out)
+    try:
+        probe = gymnasium.make(args.env, backend=args.backend, disable_env_checker=True)  # no simulator yet
+    except (ValueError, TypeError) as error:
+        raise ConfigError(f"--env {args.env} --backend {args.backend}: {error}") from None
+    try:
+        if args.resume is None:
+            start, n_steps, rollout_source = 0, args.n_steps, f"--n-steps {args.n_steps}"
+            resume = None
+        else:
+            try:
+                model = load_model(args.resume)
+            except PolicyFileError as error:
+                raise PolicyFileError(f"--resume {error}") from None
+            resume = os.fspath(resolve_model_path(args.resume))
+            check_policy_matches(model, read_metadata(model, resume), probe, f"--resume {args.resume}")
+            start, n_steps, batch_size = int(model.num_timesteps), int(model.n_steps), int(model.batch_size)
+            rollout_source = f"n_steps {n_steps} of --resume"
+    finally:
+        probe.close()
+    rollout = n_steps * args.n_envs
+    if args.resume is None and rollout % args.batch_size:
+        raise ConfigError(
+            f"--batch-size {args.batch_size} must divide --n-steps x --n-envs = "
+            f"{args.n_steps} x {args.n_envs} = {rollout}"
+        )
+    if args.resume is not None and rollout % batch_size:
+        raise ConfigError(
+            f"the batch size {batch_size} of --resume must divide its n_steps x --n-envs = "
+            f"{n_steps} x {args.n_envs} = {rollout}"
+        )
+    remaining = args.timesteps - start
+    if args.resume is not None and remaining < 1:
+        raise ConfigError(
+            f"--timesteps {args.timesteps} is not above the {start} steps "
+            f"--resume {args.resume} has already trained"
+        )
+    budget = f"--timesteps {args.timesteps}" + (f" (minus the {start} steps of --resume)" if start else "")
+    if remaining < rollout:
+        advice = "raise --timesteps" if args.resume is not None else "lower --n-steps or raise --timesteps"
+        raise ConfigError(
+            f"{budget} is less than one PPO rollout of {rollout} steps "
+            f"({rollout_source} x --n-envs {args.n_envs}); {advice}"
+        )
+    warning = None
+    planned = planned_timesteps(args.timesteps, start, rollout)
+    if planned != remaining:
+        warning = (
+            f"{budget} is not a multiple of the {rollout}-step rollout ({rollout_source} x --n-envs "
+            f"{args.n_envs}): {planned} steps will be trained"
+            + (f" (to {start + planned} in total)" if start else "")
+        )
+    config = replace(config_from_args(args), resume=resume)
+    return config, warning
+
+
+def check_output_dir(path: str) -> Path:
+    """``--out`` as a directory to create or reuse: not empty, not a file, under a writable folder.
+
+    Raises:
+        ConfigError: with a one-line message.
+    """
+    if not path.strip():
+        raise ConfigError("--out must not be empty")
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {path} is an existing file, not a directory")
+    if out.is_dir():
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise ConfigError(f"--out {path} is not writable")
+        return out
+    check_creatable_parent(out, "--out")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m train.ppo``; returns the exit status."""
-    config = config_from_args(build_parser().parse_args(argv))
-    train(config)
+    """Entry point of ``python -m train.ppo``; returns the exit status (bad input: SystemExit 2)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        config, warning = check_args(args)
+    except ValueError as error:  # ConfigError, PolicyFileError, PolicyMismatchError, PPOConfig's own
+        parser.error(str(error))
+    if warning is not None:
+        print(f"{parser.prog}: warning: {warning}", file=sys.stderr)
+    train(config, progress_bar=sys.stderr.isatty())
     summary = json.loads((Path(config.out_dir) / SUMMARY_NAME).read_text())
     keys = ("timesteps", "wall_time_s", "steps_per_s", "rollout_steps_per_s", "episodes", "mean_return_last")
     print(json.dumps({k: summary[k] for k in keys}))
