@@ -6,7 +6,8 @@ A degree-M Bézier with coefficients c_0..c_M (scalar or d-dimensional) is
 
 It starts at c_0 and ends at c_M. Trajectories over a phase of length ``duration`` use
 s = t / duration. :func:`bezier_integral_coeffs` is the operator ``bz_int`` of the authors' bounding
-reference (notes §4.3, paper Sec. III-F3): it integrates with respect to the time t, not the phase s.
+reference (paper Sec. III-F3; see docs/theory.md): it integrates with respect to the time t, not the
+phase s.
 
 Coefficient arrays have shape (M+1,) for scalar curves or (M+1, d) for d-dimensional curves; the first
 axis always indexes the control points.

@@ -1,4 +1,4 @@
-"""Impulse-scaled Bézier reference for the bounding gait (notes §4.3, paper Sec. III-F3).
+"""Impulse-scaled Bézier reference for the bounding gait (paper Sec. III-F3; see docs/theory.md).
 
 This follows the authors' ``fcn_bound_ref_traj.m`` / ``fcn_FSM_bound.m`` (after Park, Wensing and Kim,
 IJRR 2017). One bound cycle of period T = T_st + T_sw has four phases, with cycle time tau_c measured
@@ -37,10 +37,10 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 DEFAULT_FORCE_SHAPE: tuple[float, ...] = (0.0, 0.8, 1.0, 1.0, 0.8, 0.0)
-"""Bézier shape b of the stance force profile (notes §4.3)."""
+"""Bézier shape b of the stance force profile (the authors' code)."""
 
 PITCH_TORQUE_GAIN_PER_S2 = 140.0
-"""alpha_theta = 140 I_yy [N m] in the authors' code (notes §4.3)."""
+"""alpha_theta = 140 I_yy [N m] in the authors' code."""
 
 FRONT_PAIR = 0
 """Value of :meth:`BoundingPlan.stance_pair` while the front legs (FL, FR) are loaded."""
@@ -68,7 +68,7 @@ def _positive(name: str, value: float) -> float:
 
 @dataclass(frozen=True, eq=False)
 class BoundingPlan:
-    """The periodic bounding reference of notes §4.3; build it with :meth:`from_timing`.
+    """The periodic bounding reference described in the module docstring; build it with :meth:`from_timing`.
 
     Attributes:
         stance_s: stance duration T_st of each leg pair [s].
@@ -123,7 +123,7 @@ class BoundingPlan:
         alpha_theta_nm: float | None = None,
         gravity_mps2: float = GRAVITY_MPS2,
     ) -> BoundingPlan:
-        """Impulse-scale the Bézier force profile into a periodic bound (notes §4.3).
+        """Impulse-scale the Bézier force profile into a periodic bound.
 
         Args:
             stance_s: T_st > 0 [s].
@@ -321,7 +321,7 @@ def split_pair_wrench(
     dx_m: ArrayLike,
     com_height_m: ArrayLike,
 ) -> FloatArray:
-    """Turn a pair wrench into per-leg forces: each stance leg gets 1/2 [F_x, 0, F_z] (notes §4.3).
+    """Turn a pair wrench into per-leg forces: each stance leg gets 1/2 [F_x, 0, F_z] (the authors' code).
 
     F_x = (dx F_z - tau_y) / z_d with dx = p_x(CoM) - p_x(stance feet) and z_d the CoM height above
     the feet. Sign convention (derived): with r = p_foot - p_CoM = (-dx, r_y, -z_d) in {S}, the pair

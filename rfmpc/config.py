@@ -2,8 +2,9 @@
 
 Weights are given per state block in the order of the MPC state x = [p, p_dot, xi, omega]
 (x, y, z each) and per leg force (x, y, z). A terminal weight of ``None`` means "same as stage".
-Table II as rebuilt in shared/reference/rfmpc-notes.md section 3.3; the authors' code (``get_params.m``,
-notes section 3.2) where it is the only source. Variants are made with ``dataclasses.replace``.
+Table II of the paper, its scrambled cells aligned so that the Sim. TrotWalk column equals the authors'
+code (``fcns/get_params.m``); that code where it is the only source. docs/parameters.md tabulates every
+set. Variants are made with ``dataclasses.replace``.
 """
 
 from __future__ import annotations
@@ -139,7 +140,7 @@ CODE_BOUND = MPCConfig(
     q=_q((5e4, 2e4, 1e6), (4e3, 5e2, 5e2), (1e4, 5e4, 1e3), (1e2, 5e2, 1e2)),
     q_terminal=_q((2e5, 5e4, 5e6), (8e3, 5e2, 5e2), (1e4, 5e4, 5e3), (1e2, 1e2, 1e2)),
 )  # fmt: skip
-"""The authors' code, gait 1 (bound), which differs from Table II (notes section 0, item 8)."""
+"""The authors' code, gait 1 (bound), which matches neither bound column of Table II."""
 
 ACRO_MANEUVER = MPCConfig(
     horizon=7, dt_pred_s=0.01, decay=0.9, rate_hz=100.0, r=(0.1, 0.1, 0.1),

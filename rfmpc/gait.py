@@ -2,7 +2,7 @@
 
 Every leg alternates between stance (dwell time T_st) and swing (dwell time T_sw); the gait period is
 T = T_st + T_sw. The legs differ only by a phase offset. The semantics follow the authors' MATLAB
-code (``RF-MPC:fcns/fcn_FSM.m``; see ``rfmpc-notes.md`` Sec. 4.2):
+code (``YanranDing/RF-MPC``, ``fcns/fcn_FSM.m``; see docs/theory.md):
 
 - All legs are in stance at the gait start time ``t0``.
 - Leg i's periodic cycle starts at ``c_i = t0 + offsets[i] * T``. Before ``c_i`` the leg simply stays in
@@ -107,8 +107,8 @@ def _offsets_from_starts(
     return (a, b, c, d)
 
 
-# Preset timings. [C] = authors' code, RF-MPC:fcns/get_params.m (durations) and RF-MPC:fcns/fcn_FSM.m
-# (timer starts / offsets); [T2] = paper Table II. See rfmpc-notes.md Sec. 3.2, 3.3, 4.2.
+# Preset timings. [C] = authors' code, fcns/get_params.m (durations) and fcns/fcn_FSM.m (timer starts /
+# offsets); [T2] = paper Table II. Tabulated in docs/parameters.md.
 
 STAND = GaitParams("stand", stance_s=0.0, swing_s=0.0, offsets=(0.0, 0.0, 0.0, 0.0), always_stance=True)
 """Pose/balance: all four feet in stance forever ([C] gait -1; [T2] Sim/Exp Pose, T_st = N/A)."""

@@ -5,7 +5,7 @@ vector xi with R = R_op (I + hat(xi)) (eq. 5), and the body angular velocity. Th
 variation du = u - u_op (12,) of the four world-frame ground-reaction forces, legs FL, FR, HL, HR.
 The result is the discrete affine model x+ = A x + B du + d of eq. 26, forward Euler with step dt.
 
-Corrections to the paper (see shared/reference/rfmpc-notes.md section 1.3): the omega-xi block uses
+Corrections to the paper (derivation and check in docs/theory.md): the omega-xi block uses
 hat(R_op^T tau_op) - G hat(omega_op) with G = hat(I omega_op) - hat(omega_op) I; the paper's
 hat(tau_op) is in the wrong frame. The xi rows use the closed form of eq. 21,
 xi+ = (I - dt/2 hat(omega_op)) xi + dt omega, which equals the Kronecker expression exactly.

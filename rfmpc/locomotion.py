@@ -102,8 +102,9 @@ class LocomotionController:
         touchdown_depth_m: how far below the foothold the swing curve ends [m] (the authors'
             code: 0.002), so that the foot meets the ground moving down.
         footholds_in_mpc: give the MPC each swing leg's planned foothold, not its airborne foot,
-            as the lever arm r_i of the legs that land within the horizon (notes section 1.2: the
-            paper and the authors' code use the current feet). Off by default, as published.
+            as the lever arm r_i of the legs that land within the horizon (the paper and the
+            authors' code use the current feet for every horizon step; see docs/theory.md). Off by
+            default, as published.
     """
 
     def __init__(

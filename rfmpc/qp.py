@@ -10,7 +10,8 @@ build it with scipy.sparse, and its zero-width swing boxes led it to forces up t
 optimum (``python benchmarks/condensed_vs_sparse.py``). Condensing costs N small matrix products.
 
 Why eliminate swing legs: a swing leg's normal force box 0 <= u_z <= 0 is degenerate and breaks
-active-set solvers (notes section 2.7); without its variables every solver sees a regular problem.
+active-set solvers (quadprog reports "constraints are inconsistent"); without its variables every solver
+sees a regular problem (docs/qp.md).
 
 Decision variable: the total stance-leg forces U = [u_k,i for stance (k, i)] in {S} [N], ordered
 by step then leg. The model is x_{k+1} = A_k x_k + B_k u_k + c_k, with the per-step affine models

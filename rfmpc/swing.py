@@ -8,10 +8,10 @@ world frame {S}, with the control points
 
 from the lift-off point p0 to the foothold p1, apex height h and touchdown depth d. The x-y motion
 starts and ends at rest with zero acceleration: the foot leaves and meets the ground without
-sliding. The z profile is the authors' code's (notes section 4.2: control points 0, 0, c h, c h,
-0, -0.002): the foot lifts off with zero vertical velocity and, for d > 0, arrives moving down at
-5 d / T_sw, ending d below the ground so that contact is made on time. Position, velocity and
-acceleration are analytic: with the phase rate s_dot = 1 / T_sw, v = p'(s) s_dot and
+sliding. The z profile is the authors' code's (control points 0, 0, c h, c h, 0, -0.002 there):
+the foot lifts off with zero vertical velocity and, for d > 0, arrives moving down at 5 d / T_sw,
+ending d below the ground so that contact is made on time. Position, velocity and acceleration are
+analytic: with the phase rate s_dot = 1 / T_sw, v = p'(s) s_dot and
 a = p''(s) s_dot^2.
 """
 

@@ -1,7 +1,7 @@
 """The timing contract of the control loop: physics (or servo) step, MPC tick, policy decision period.
 
 All three live in one object whose ratios are checked at construction, so a loop never drifts
-between rates (ARCHITECTURE.md, "Timing contract"). Table II's rates: 100 Hz MPC in the paper's
+between rates (docs/conventions.md, "Timing contract"). Table II's rates: 100 Hz MPC in the paper's
 simulations, 160-250 Hz on hardware; physics and joint control here run at 1 kHz.
 """
 

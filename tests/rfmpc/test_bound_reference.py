@@ -1,4 +1,4 @@
-"""Tests of rfmpc.bound_reference against notes §4.3 (the bounding reference of the authors' code)."""
+"""Tests of rfmpc.bound_reference against independently computed values of the authors' bound reference."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ from rfmpc.errors import ConfigError
 from rfmpc.robot import GRAVITY_MPS2, PANTHER
 from rfmpc.so3 import rot_y
 
-# Notes §4.3, "Numbers I computed": (T_st, T_sw) -> values as printed (with their printed decimals).
+# Values computed independently from the authors' formulas (``fcn_bound_ref_traj.m``), rounded as
+# written: (T_st, T_sw) -> value strings (their decimals set the tolerance).
 NOTES_TABLE: dict[tuple[float, float], dict[str, str]] = {
     (0.1, 0.18): {
         "t_air": "0.04",

@@ -2,8 +2,9 @@
 
 The expected swing intervals below were worked out by hand from the rules "all legs in stance at t0;
 leg i's cycle starts at t0 + offset_i * T; stance T_st then swing T_sw" and the preset timings of the
-authors' code (rfmpc-notes.md Sec. 3.2, 4.2). They are written out literally, never computed with the
-code under test. Every table covers three periods from t0 = 0 (all toggles are multiples of 5 ms).
+authors' code (``fcns/get_params.m``, ``fcns/fcn_FSM.m``). They are written out literally, never
+computed with the code under test. Every table covers three periods from t0 = 0 (all toggles are
+multiples of 5 ms).
 """
 
 from __future__ import annotations

@@ -57,7 +57,7 @@ def test_affine_model_matches_finite_differences(seed):
     fd_b = central_jacobian(lambda du: one_step(x_op, du, R_op, u_op, p_feet, dt), np.zeros(12))
     np.testing.assert_allclose(B, fd_b, atol=1e-7)
 
-    # The documented model difference (notes section 1.3, item 15): the omega-xi block carries the
+    # The documented model difference (docs/theory.md, section 2.2): the omega-xi block carries the
     # extra -G hat(omega_op) of the paper's transported-variation linearization.
     spin = so3.hat(INERTIA @ omega_op) - so3.hat(omega_op) @ INERTIA
     expected = fd_a.copy()
