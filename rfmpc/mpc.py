@@ -141,7 +141,8 @@ class ConvexMPC:
         qp, charts = self._build(state, p_feet_world, reference)
         output = self.solver.solve(qp)
         if output.x is None or not np.isfinite(qp.H).all():
-            return self._fallback(reference, output.status, output.solve_time_s, output.iterations, start)
+            status = output.status if output.x is None else QPStatus.FAILED  # a non-finite problem
+            return self._fallback(reference, status, output.solve_time_s, output.iterations, start)
         plan = qp.plan(output.x, self.config.horizon)
         self._u_op[:] = plan[0]
         return MPCResult(

@@ -238,3 +238,15 @@ def test_predicted_states_follow_the_linear_model():
     assert np.linalg.norm(so3.log(so3.project_to_so3(rotations[-1]))) < np.linalg.norm(
         so3.log(so3.rot_x(0.1))
     )
+
+
+@pytest.mark.parametrize("solver", ["quadprog", "proxsuite"])
+def test_a_problem_that_overflows_is_reported_failed_and_leaves_u_op(solver):
+    """Weights of 1e300 overflow H: whatever the solver returns, the tick is not "solved"."""
+    config = replace(SIM_POSE, q=(1e300,) * 12, q_terminal=(1e300,) * 12)
+    mpc = RFMPC(config, solver=solver)
+    before = mpc.u_op.copy()
+    reference = pose_reference([0, 0, 0.25], np.eye(3), np.ones((config.horizon, 4), bool), PANTHER)
+    result = mpc.update(BodyState.standing(PANTHER), PANTHER.nominal_feet_world(), reference)
+    assert not result.ok and np.isfinite(result.forces_world).all()
+    np.testing.assert_array_equal(mpc.u_op, before)
