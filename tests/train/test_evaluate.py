@@ -226,3 +226,20 @@ def test_every_panther_id_evaluates_on_srb(env_id, tmp_path):
     metrics = main(["--env", env_id, "--backend", "srb", "--seconds", "0.2", "--out", str(tmp_path)])
     assert metrics["env"] == env_id and metrics["steps"] == 5 and metrics["survived"] is True
     assert all(metrics[key] is not None for key in REQUIRED_KEYS)
+
+
+def test_a_policy_trained_on_another_env_is_refused_and_its_own_env_runs_it(tmp_path, capsys):
+    from train.ppo import main as train
+
+    run = tmp_path / "ppo"
+    assert train(["--env", "Panther/Trot-v0", "--backend", "srb", "--timesteps", "64", "--n-steps", "64",
+                  "--batch-size", "32", "--seed", "0", "--out", str(run), "--verbose", "0"]) == 0  # fmt: skip
+    model = str(run / "model.zip")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--env", "Panther/Pose-v0", "--backend", "srb", "--seconds", "0.2", "--policy", model,
+              "--out", str(tmp_path / "pose")])  # fmt: skip
+    assert exit_info.value.code == 2 and "was trained on Panther/Trot-v0" in capsys.readouterr().err
+    assert not (tmp_path / "pose").exists()
+    metrics = main(["--env", "Panther/Trot-v0", "--backend", "srb", "--seconds", "0.2", "--policy", model,
+                    "--out", str(tmp_path / "trot")])  # fmt: skip
+    assert metrics["policy"] == model and metrics["steps"] == 5
