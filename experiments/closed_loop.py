@@ -26,6 +26,7 @@ class Rollout:
         predicted_R: (K, N, 3, 3) the MPC's predicted rotations (eq. 5), for the Phi metric (eq. 45).
         external: (K, 3) the disturbance force at the tick [N].
         survived: the run ended without a fall or a non-finite state.
+        end_s: simulated time when the run stopped: its duration, or when the fall was detected [s].
     """
 
     t: np.ndarray
@@ -43,6 +44,12 @@ class Rollout:
     predicted_R: np.ndarray
     external: np.ndarray
     survived: bool
+    end_s: float
+
+    @property
+    def fell_at_s(self) -> float | None:
+        """When the fall was detected [s], or None for a run that survived."""
+        return None if self.survived else self.end_s
 
     def orientation_error(self) -> np.ndarray:
         """(K, 3) log(R_d^T R)^vee, eq. 44 [rad]."""
@@ -66,6 +73,8 @@ def run(
     surviving) if ``fall_check`` fires after a control period."""
     substeps = max(1, round(control_dt_s / sim.physics_dt_s))
     ticks = round(duration_s / control_dt_s)
+    if ticks < 1:
+        raise ValueError(f"a run needs at least one control period ({control_dt_s} s), got {duration_s} s")
     loop = HeldForceLoop(controller, sim, substeps, disturbance)
     names = ("t", "p", "v", "R", "omega", "p_d", "v_d", "R_d", "omega_d", "forces", "ok", "solve_ms")
     log: dict[str, list] = {name: [] for name in (*names, "predicted_R", "external")}
@@ -88,4 +97,4 @@ def run(
             survived = False
             break
     arrays = {name: np.asarray(values) for name, values in log.items()}
-    return Rollout(**arrays, survived=survived)
+    return Rollout(**arrays, survived=survived, end_s=float(loop.t_s))

@@ -3,12 +3,12 @@
 Four feet fixed at their nominal positions; the commanded pose steps through height, roll, pitch
 and yaw changes and a combined pose, each held ``--hold`` seconds. RF-MPC runs at 100 Hz with the
 Table II "Sim. Pose" parameters; the plant is the RK4 SRB model at 1 kHz. Writes ``metrics.json``
-and ``pose_demo.png`` to ``--out``.
+and ``pose_demo.png`` to ``--out``; the MPC update-time panel is clipped to the 1st-99th
+percentile range so that a few slow updates (the first, or one the OS delayed) do not flatten it.
 """
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -23,11 +23,12 @@ from rfmpc import so3
 from rfmpc.config import SIM_POSE
 from rfmpc.mpc import RFMPC
 from rfmpc.reference import pose_reference
-from rfmpc.robot import PANTHER
+from rfmpc.robot import LEG_NAMES, PANTHER
 from rfmpc.srb import BodyState, rk4_step
 
 CONTROL_DT_S = 0.01
 PHYSICS_DT_S = 0.001
+MAX_HOLD_S = 60.0
 
 # (height offset [m], roll, pitch, yaw [rad]) of each commanded pose
 POSES = (
@@ -70,30 +71,34 @@ def run(hold_s: float) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in log.items()}
 
 
-def plot(series: dict[str, np.ndarray], path: Path) -> None:
+def plot(series: dict[str, np.ndarray], path: Path, hold_s: float) -> None:
     """Orientation, CoM height, vertical GRFs and MPC update time against time."""
     t = series["t"]
-    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(10.5, 10), sharex=True)
     for j, name in enumerate("xyz"):
         (line,) = axes[0].plot(t, series["rotvec"][:, j], label=f"log(R)$^\\vee_{name}$")
         axes[0].plot(t, series["rotvec_d"][:, j], "--", color=line.get_color())
+    axes[0].plot([], [], "k--", label="commanded (dashed,\nsame colour)")
     axes[0].set_ylabel("orientation [rad]")
-    axes[0].legend(loc="upper right", ncol=3)
     axes[1].plot(t, series["p"][:, 2], label="CoM z")
-    axes[1].plot(t, series["p_d"][:, 2], "--", label="desired")
+    axes[1].plot(t, series["p_d"][:, 2], "--", label="commanded")
     axes[1].set_ylabel("height [m]")
-    axes[1].legend(loc="upper right")
-    for leg, name in enumerate(("FL", "FR", "HL", "HR")):
+    for leg, name in enumerate(LEG_NAMES):
         axes[2].plot(t, series["fz"][:, leg], label=name)
     axes[2].set_ylabel("vertical GRF [N]")
-    axes[2].legend(loc="upper right", ncol=4)
-    axes[3].plot(t, series["solve_ms"], ".", markersize=2)
+    axes[3].plot(t, series["solve_ms"], ".", markersize=2, label="one MPC update")
+    report.robust_ylim(axes[3], series["solve_ms"])
     axes[3].set_ylabel("MPC update [ms]")
     axes[3].set_xlabel("time [s]")
-    fig.suptitle("RF-MPC pose control, SRB model, Table II Sim. Pose")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    for ax in axes:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.suptitle(
+        f"pose-demo: RF-MPC pose control on the SRB model, Table II Sim. Pose, MPC every "
+        f"{CONTROL_DT_S * 1e3:g} ms\n{len(POSES)} commanded poses (height, roll, pitch, yaw, combined), "
+        f"{hold_s:g} s each, feet fixed",
+        fontsize=10,
+    )
+    report.save(fig, path)
 
 
 def summarize(series: dict[str, np.ndarray], hold_s: float) -> dict[str, float]:
@@ -114,21 +119,25 @@ def summarize(series: dict[str, np.ndarray], hold_s: float) -> dict[str, float]:
     }
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments pose-demo --out DIR [--hold S]``."""
     parser = report.study_parser("pose-demo", __doc__)
-    parser.add_argument("--hold", type=float, default=1.0, help="seconds per commanded pose (> 0)")
+    parser.add_argument(
+        "--hold", type=report.finite_float, default=1.0,
+        help=f"seconds per commanded pose ({CONTROL_DT_S:g} to {MAX_HOLD_S:g})",
+    )  # fmt: skip
     args = parser.parse_args(argv)
-    if not args.hold > 0.0:
-        parser.error("--hold must be positive")
-    args.out.mkdir(parents=True, exist_ok=True)
+    report.check_range(
+        parser, "--hold", args.hold, CONTROL_DT_S, MAX_HOLD_S, unit="s",
+        why=f"at least one {CONTROL_DT_S:g} s control period per pose",
+    )  # fmt: skip
+    hold_s = round(args.hold / CONTROL_DT_S) * CONTROL_DT_S
     start = time.perf_counter()
-    series = run(args.hold)
-    metrics = summarize(series, args.hold)
+    series = run(hold_s)
+    metrics = summarize(series, hold_s)
     metrics["wall_s"] = round(time.perf_counter() - start, 2)
-    (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    plot(series, args.out / "pose_demo.png")
-    width = max(len(k) for k in metrics)
-    for key, value in metrics.items():
-        print(f"{key:<{width}}  {value:.4g}" if isinstance(value, float) else f"{key:<{width}}  {value}")
-    print(f"wrote {args.out / 'metrics.json'} and {args.out / 'pose_demo.png'}")
+    plot(series, args.out / "pose_demo.png", hold_s)
+    path = report.write_metrics(args.out, metrics)
+    report.print_summary(f"pose-demo ({args.out})", metrics)
+    print(f"wrote {path} and {args.out / 'pose_demo.png'}")
+    return metrics

@@ -13,11 +13,15 @@ orientation since the body starts parallel to the slope):
 Metrics per run (eq. 44): max |e_p| = |p - p_d| and max |e_R| = |log(R_d^T R)^vee| over the 0.5 s,
 min kappa^-1(T_Theta) of the robot's orientation, and "landed": at the end of the flight the body
 is within 0.1 m and 0.3 rad of the reference landing state and never touched the terrain.
+``--reoptimize`` (or a cache that no longer matches :class:`rfmpc.trajopt.TwistJumpSpec`) needs
+CasADi (the ``trajopt`` extra); the new solution is written to ``twist_jump_solution.json`` in
+``--out`` with the metrics.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import time
 from pathlib import Path
@@ -51,19 +55,26 @@ CACHE = Path(__file__).with_name("data") / "twist_jump_45deg.json"
 LANDED_POSITION_M = 0.1
 LANDED_ORIENTATION_RAD = 0.3
 CRASH_CLEARANCE_M = 0.03
+MAX_SLOPE_DEG = 80.0
+LABELS = {"open_loop": "open loop", "rfmpc": "RF-MPC", "eampc": "EA-MPC"}
 
 
 def _spec_dict(spec: TwistJumpSpec) -> dict:
     return {k: float(v) for k, v in dataclasses.asdict(spec).items()}
 
 
-def optimised_forces(reoptimize: bool, out: Path) -> tuple[np.ndarray, dict]:
-    """(2, 4, 3) forces for the 45 degree jump, from the cache unless asked or stale."""
+def cache_is_current() -> bool:
+    """Whether the cached solution was solved for the current :class:`TwistJumpSpec`."""
+    return CACHE.exists() and json.loads(CACHE.read_text())["spec"] == _spec_dict(TwistJumpSpec())
+
+
+def optimised_forces(reoptimize: bool) -> tuple[np.ndarray, dict, dict | None]:
+    """(2, 4, 3) forces for the 45 degree jump, from the cache unless asked or stale; the solver's
+    summary; and, for a solution solved now, its record to write next to the metrics."""
     spec = TwistJumpSpec()
-    if not reoptimize and CACHE.exists():
+    if not reoptimize and cache_is_current():
         cached = json.loads(CACHE.read_text())
-        if cached["spec"] == _spec_dict(spec):
-            return np.asarray(cached["forces_world"]), {"source": "cache", **cached["solver"]}
+        return np.asarray(cached["forces_world"]), {"source": "cache", **cached["solver"]}, None
     solution = solve_twist_jump(spec, PANTHER)
     record = {
         "spec": _spec_dict(spec),
@@ -71,9 +82,7 @@ def optimised_forces(reoptimize: bool, out: Path) -> tuple[np.ndarray, dict]:
         "solver": {"success": solution.success, "status": solution.solver_status, "cost": solution.cost,
                    "solve_time_s": solution.solve_time_s},
     }  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "twist_jump_solution.json").write_text(json.dumps(record, indent=2) + "\n")
-    return solution.forces_world, {"source": "solved now", **record["solver"]}
+    return solution.forces_world, {"source": "solved now", **record["solver"]}, record
 
 
 def kappa_inverse(rotations: np.ndarray) -> np.ndarray:
@@ -131,18 +140,24 @@ def run_controller(name: str, spec: TwistJumpSpec, reference: ReferenceTrajector
 def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments twist-jump --out DIR [--slope-deg D --reoptimize]``."""
     parser = report.study_parser("twist-jump", __doc__)
-    parser.add_argument("--slope-deg", type=float, default=45.0, help="slope of the initial configuration")
+    parser.add_argument(
+        "--slope-deg", type=report.finite_float, default=45.0,
+        help=f"slope of the initial configuration [deg] (in [0, {MAX_SLOPE_DEG:g}))",
+    )  # fmt: skip
     parser.add_argument("--reoptimize", action="store_true", help="solve the TO again instead of the cache")
     args = parser.parse_args(argv)
-    if not 0.0 <= args.slope_deg < 80.0:
-        parser.error("--slope-deg must be in [0, 80)")
+    if not 0.0 <= args.slope_deg < MAX_SLOPE_DEG:
+        parser.error(f"--slope-deg must be in [0, {MAX_SLOPE_DEG:g}) deg, got {args.slope_deg:g}")
+    if (args.reoptimize or not cache_is_current()) and importlib.util.find_spec("casadi") is None:
+        reason = "--reoptimize" if args.reoptimize else f"the cache {CACHE.name} is stale, so solving the TO"
+        parser.error(f"{reason} needs CasADi: pip install -c constraints.txt -e '.[trajopt]'")
     start = time.perf_counter()
-    forces, solver_info = optimised_forces(args.reoptimize, args.out)
+    forces, solver_info, record = optimised_forces(args.reoptimize)
     reference = reference_trajectory(TwistJumpSpec(), forces, PANTHER)
     spec = dataclasses.replace(TwistJumpSpec(), slope_rad=np.deg2rad(args.slope_deg))
     open_loop = reference_trajectory(spec, forces, PANTHER)
     runs = {"open_loop": (open_loop.t, open_loop.p, open_loop.R, True)}
-    for name in ("rfmpc", "eampc"):
+    for name in report.progress(("rfmpc", "eampc"), total=2, desc="twist-jump"):
         t, p, rotations, finished, _ = run_controller(name, spec, reference)
         runs[name] = (t, p, rotations, finished)
     metrics, errors = {}, {}
@@ -151,38 +166,65 @@ def main(argv: list[str] | None = None) -> dict:
     metrics["slope_deg"] = args.slope_deg
     metrics["reference"] = {"min_kappa_inv": float(kappa_inverse(reference.R).min()), **solver_info}
     metrics["wall_s"] = round(time.perf_counter() - start, 2)
+    plot(runs, errors, metrics, reference, spec, args.out)
+    if record is not None:
+        (args.out / "twist_jump_solution.json").write_text(json.dumps(record, indent=2) + "\n")
     report.write_metrics(args.out, metrics)
-    plot(runs, errors, reference, spec, args.out)
     report.print_summary(f"twist-jump ({args.out})", {k: metrics[k] for k in ("open_loop", "rfmpc", "eampc")})
     return metrics
 
 
-def plot(runs: dict, errors: dict, reference: ReferenceTrajectory, spec: TwistJumpSpec, out: Path) -> Path:
+def plot(
+    runs: dict, errors: dict, metrics: dict, reference: ReferenceTrajectory, spec: TwistJumpSpec, out: Path
+) -> Path:
     """Fig. 6 (c)-(e): |e_R|, |e_p| and kappa^-1 against time, phases shaded; and the CoM paths."""
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
-    labels = {"open_loop": "open loop", "rfmpc": "RF-MPC", "eampc": "EA-MPC"}
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7.5))
     for name, (t, p, rotations, _) in runs.items():
         e_p, e_r = errors[name]
-        axes[0, 0].plot(t, e_r, label=labels[name])
-        axes[0, 1].plot(t, e_p, label=labels[name])
-        axes[1, 0].semilogy(t, np.maximum(kappa_inverse(rotations), 1e-4), label=labels[name])
-        axes[1, 1].plot(p[:, 0], p[:, 2], label=labels[name])
-    axes[1, 1].plot(reference.p[:, 0], reference.p[:, 2], "k--", linewidth=1, label="reference")
+        verdict = "landed" if metrics[name]["landed"] else "not landed"
+        label = f"{LABELS[name]} ({verdict})"
+        axes[0, 0].plot(t, e_r, label=label)
+        axes[0, 1].plot(t, e_p, label=label)
+        axes[1, 0].semilogy(t, np.maximum(kappa_inverse(rotations), 1e-4), label=label)
+        axes[1, 1].plot(p[:, 0], p[:, 2], label=label)
+    same = metrics["open_loop"]["max_ep_m"] < 1e-9
+    label = "reference (45 deg TO)" + ("\n= the open loop's CoM path, drawn over it" if same else "")
+    stopped = [run[1][-1] for run in runs.values() if not run[3]]
+    for i, p_end in enumerate(stopped):
+        axes[1, 1].plot(
+            p_end[0], p_end[2], "rx", markersize=8,
+            label=f"run stopped: CoM within {CRASH_CLEARANCE_M:g} m of the terrain" if i == 0 else None,
+        )  # fmt: skip
+    axes[1, 1].plot(reference.p[:, 0], reference.p[:, 2], "k--", linewidth=1, label=label)
     x = np.linspace(-0.6, 0.4, 200)
     point, normal = slope_point(spec, PANTHER), spec.slope_normal
     slope_z = point[2] - (x - point[0]) * normal[0] / normal[2]
-    axes[1, 1].fill_between(x, np.maximum(slope_z, 0.0), -0.05, color="0.85")
-    for ax in axes.flat[:3]:
-        ax.axvspan(0.0, spec.four_leg_s, color="0.8", alpha=0.5)
-        ax.axvspan(spec.four_leg_s, spec.four_leg_s + spec.hind_s, color="0.9", alpha=0.5)
-        ax.set_xlabel("time [s]")
+    axes[1, 1].fill_between(
+        x, np.maximum(slope_z, 0.0), -0.05, color="0.85",
+        label=f"terrain: {np.rad2deg(spec.slope_rad):.3g} deg slope and floor",
+    )  # fmt: skip
+    lift_off = spec.four_leg_s + spec.hind_s
+    for i, ax in enumerate(axes.flat[:3]):
+        ax.axvspan(0.0, spec.four_leg_s, color="0.8", alpha=0.5, label="four-leg stance" if i == 0 else None)
+        ax.axvspan(
+            spec.four_leg_s, lift_off, color="0.9", alpha=0.5, label="hind-leg stance" if i == 0 else None
+        )
+        ax.set_xlabel("time [s] (flight after the shading)")
     axes[0, 0].set_ylabel("|e_R| [rad]")
     axes[0, 1].set_ylabel("|e_p| [m]")
-    axes[1, 0].set_ylabel(r"$\kappa^{-1}(T_\Theta)$")
-    axes[1, 0].axhline(0.1, color="gray", linestyle=":")
+    axes[1, 0].set_ylabel(r"$\kappa^{-1}(T_\Theta)$ of the body's orientation")
+    axes[1, 0].axhline(0.1, color="gray", linestyle=":", label="kappa^-1 = 0.1 (near the Euler singularity)")
     axes[1, 1].set_xlabel("x [m]")
     axes[1, 1].set_ylabel("z [m]")
     axes[1, 1].set_aspect("equal")
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"Twist jump off a {np.rad2deg(spec.slope_rad):.1f} degree slope (paper Fig. 6)")
+    for ax in axes.flat:
+        ax.legend(fontsize=7)
+    source = metrics["reference"]["source"]
+    slope = np.rad2deg(spec.slope_rad)
+    fig.suptitle(
+        f"twist-jump: backflip with a twist off a {slope:.3g} degree slope (paper Fig. 6)\n"
+        f"reference: the 45 degree TO ({source}); RF-MPC and EA-MPC with Table II Acro. Mnvr; landed = "
+        f"within {LANDED_POSITION_M:g} m and {LANDED_ORIENTATION_RAD:g} rad at the end, terrain untouched",
+        fontsize=10,
+    )
     return report.save(fig, out / "twist_jump.png")
