@@ -32,6 +32,7 @@ from envs.srb_sim import SRBSimulator
 from experiments import report
 from experiments.closed_loop import Rollout, run
 from rfmpc.bound_reference import BoundingPlan
+from rfmpc.cli_args import finite_float
 from rfmpc.config import CODE_BOUND, SIM_BOUND, Linearization, MPCConfig
 from rfmpc.foothold import CODE_FOOTHOLD_GAIN
 from rfmpc.gait import GaitParams, GaitSchedule
@@ -187,11 +188,11 @@ def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments bound --out DIR [--vx V --seconds S --code-params]``."""
     parser = report.study_parser("bound", __doc__)
     parser.add_argument(
-        "--vx", type=report.finite_float, default=2.5,
+        "--vx", type=finite_float, default=2.5,
         help=f"forward velocity command [m/s] (|vx| <= {max_speed_mps(TABLE_II):.3g})",
     )  # fmt: skip
     parser.add_argument(
-        "--seconds", type=report.finite_float, default=5.0,
+        "--seconds", type=finite_float, default=5.0,
         help=f"simulated time [s] (> 1, <= {report.MAX_RUN_S:g}; the metrics use the last second)",
     )  # fmt: skip
     parser.add_argument("--code-params", action="store_true", help="the authors' code's bound parameters")

@@ -21,6 +21,7 @@ from experiments import report
 from experiments.bound import TABLE_II, max_speed_mps, simulate, speed_problem
 from experiments.closed_loop import Rollout
 from rfmpc import so3
+from rfmpc.cli_args import finite_float
 from rfmpc.config import Linearization
 from rfmpc.robot import GRAVITY_MPS2, PANTHER
 from rfmpc.srb import ExternalWrench
@@ -120,15 +121,15 @@ def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments linearization-schemes --out DIR [--disturbance-N F --vx V --seconds S]``."""
     parser = report.study_parser("linearization-schemes", __doc__)
     parser.add_argument(
-        "--disturbance-N", type=report.finite_float, default=27.0,
+        "--disturbance-N", type=finite_float, default=27.0,
         help=f"peak lateral force [N] (0 to M g = {MAX_PUSH_N:.3g})",
     )  # fmt: skip
     parser.add_argument(
-        "--vx", type=report.finite_float, default=1.0,
+        "--vx", type=finite_float, default=1.0,
         help=f"bounding speed [m/s] (|vx| <= {max_speed_mps(TABLE_II):.3g})",
     )  # fmt: skip
     parser.add_argument(
-        "--seconds", type=report.finite_float, default=3.0,
+        "--seconds", type=finite_float, default=3.0,
         help=f"simulated time [s] ({MIN_SECONDS:.2g} to {report.MAX_RUN_S:g}; the pushes act over 0.5-2.0 s)",
     )  # fmt: skip
     args = parser.parse_args(argv)

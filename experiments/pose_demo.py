@@ -20,6 +20,7 @@ import numpy as np
 
 from experiments import report
 from rfmpc import so3
+from rfmpc.cli_args import finite_float
 from rfmpc.config import SIM_POSE
 from rfmpc.mpc import RFMPC
 from rfmpc.reference import pose_reference
@@ -123,7 +124,7 @@ def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments pose-demo --out DIR [--hold S]``."""
     parser = report.study_parser("pose-demo", __doc__)
     parser.add_argument(
-        "--hold", type=report.finite_float, default=1.0,
+        "--hold", type=finite_float, default=1.0,
         help=f"seconds per commanded pose ({CONTROL_DT_S:g} to {MAX_HOLD_S:g})",
     )  # fmt: skip
     args = parser.parse_args(argv)

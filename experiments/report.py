@@ -73,17 +73,6 @@ def out_problem(out: Path) -> str | None:
     return None
 
 
-def finite_float(text: str) -> float:
-    """argparse type: a finite float (rejects nan and inf)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
-    return value
-
-
 def check_range(
     parser: argparse.ArgumentParser,
     option: str,

@@ -31,6 +31,7 @@ from envs.srb_sim import SRBSimulator
 from experiments import report
 from experiments.closed_loop import run
 from rfmpc import so3
+from rfmpc.cli_args import finite_float
 from rfmpc.config import SIM_POSE, ForceConstraint
 from rfmpc.eampc import EAMPC
 from rfmpc.euler import euler_rate_matrix, euler_zyx_from_rotation, inverse_condition_number
@@ -178,11 +179,11 @@ def main(argv: list[str] | None = None) -> dict:
         "--poses", type=int, default=21, help=f"poses from alpha = 0 to pi/2 - 1 (2 to {MAX_POSES})"
     )
     parser.add_argument(
-        "--seconds", type=report.finite_float, default=0.5,
+        "--seconds", type=finite_float, default=0.5,
         help=f"simulated time per pose [s] ({CONTROL_DT_S:g} to {MAX_POSE_S:g})",
     )  # fmt: skip
     parser.add_argument(
-        "--start-tilt-rad", type=report.finite_float, default=0.0,
+        "--start-tilt-rad", type=finite_float, default=0.0,
         help="initial roll and yaw [rad] (|tilt| <= pi/4)",
     )  # fmt: skip
     parser.add_argument("--beyond", action="store_true", help="poses past the singular one (R_s Ry(+alpha))")

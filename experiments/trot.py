@@ -32,6 +32,7 @@ import numpy as np
 from envs.srb_sim import SRBSimulator
 from experiments import report
 from experiments.closed_loop import Rollout, run
+from rfmpc.cli_args import finite_float
 from rfmpc.config import SIM_TROT_WALK
 from rfmpc.foothold import PAPER_FOOTHOLD_GAIN, capture_point_footholds
 from rfmpc.gait import WALKING_TROT, GaitSchedule
@@ -192,19 +193,19 @@ def main(argv: list[str] | None = None) -> dict:
     parser = report.study_parser("trot", __doc__)
     speed, yaw_rate = command_limits()
     parser.add_argument(
-        "--vx", type=report.finite_float, default=0.5,
+        "--vx", type=finite_float, default=0.5,
         help=f"forward velocity command [m/s] (|vx| <= {speed:.3g} walking straight)",
     )  # fmt: skip
     parser.add_argument(
-        "--vy", type=report.finite_float, default=0.0,
+        "--vy", type=finite_float, default=0.0,
         help=f"lateral velocity command [m/s] (|vy| <= {speed:.3g} walking straight)",
     )  # fmt: skip
     parser.add_argument(
-        "--yaw-rate", type=report.finite_float, default=0.0,
+        "--yaw-rate", type=finite_float, default=0.0,
         help=f"yaw-rate command [rad/s] (|yaw-rate| <= {yaw_rate:.3g} in place)",
     )  # fmt: skip
     parser.add_argument(
-        "--seconds", type=report.finite_float, default=None,
+        "--seconds", type=finite_float, default=None,
         help=f"simulated time [s]; must exceed the ramp to the command (default: the ramp + {SETTLE_S:g} s)",
     )  # fmt: skip
     args = parser.parse_args(argv)

@@ -33,6 +33,7 @@ from envs.srb_sim import GroundPlane, SRBSimulator
 from experiments import report
 from experiments.closed_loop import run
 from rfmpc import so3
+from rfmpc.cli_args import finite_float
 from rfmpc.config import ACRO_MANEUVER
 from rfmpc.eampc import EAMPC
 from rfmpc.euler import euler_rate_matrix, euler_zyx_from_rotation, inverse_condition_number
@@ -141,7 +142,7 @@ def main(argv: list[str] | None = None) -> dict:
     """``python -m experiments twist-jump --out DIR [--slope-deg D --reoptimize]``."""
     parser = report.study_parser("twist-jump", __doc__)
     parser.add_argument(
-        "--slope-deg", type=report.finite_float, default=45.0,
+        "--slope-deg", type=finite_float, default=45.0,
         help=f"slope of the initial configuration [deg] (in [0, {MAX_SLOPE_DEG:g}))",
     )  # fmt: skip
     parser.add_argument("--reoptimize", action="store_true", help="solve the TO again instead of the cache")

@@ -43,6 +43,7 @@ import numpy as np
 import envs  # noqa: F401 - registers the Panther ids
 from envs.disturbance import Push
 from rfmpc import so3
+from rfmpc.cli_args import finite_float, non_negative_float, positive_float, seed_int
 from rfmpc.euler import euler_zyx_from_rotation
 from rfmpc.robot import LEG_NAMES
 
@@ -64,57 +65,27 @@ POSE_TASKS = ("pose", "balance")
 
 
 # --- command line ---------------------------------------------------------------------------------
-def _finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
-    return value
-
-
-def _positive(text: str) -> float:
-    value = _finite(text)
-    if value <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text}")
-    return value
-
-
-def _non_negative(text: str) -> float:
-    value = _finite(text)
-    if value < 0.0:
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module docstring)."""
     p = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.split("\n\n")[0])
     p.add_argument("--env", required=True, help="a registered Panther/* Gymnasium id")
     p.add_argument("--policy", default="baseline", help="'baseline' (zero action) or a PPO .zip path")
-    p.add_argument("--seconds", type=_positive, required=True, help="simulated seconds to run")
-    p.add_argument("--seed", type=_seed, default=0, help="seed of env.reset (>= 0)")
+    p.add_argument("--seconds", type=positive_float, required=True, help="simulated seconds to run")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of env.reset (>= 0)")
     p.add_argument("--out", type=Path, required=True, help="output directory (created)")
     p.add_argument(
-        "--command", type=_finite, nargs=3, metavar=("C1", "C2", "C3"), default=None,
+        "--command", type=finite_float, nargs=3, metavar=("C1", "C2", "C3"), default=None,
         help="the task's command (trot/bound: vx vy yaw_rate; pose/balance: dz pitch yaw)",
     )  # fmt: skip
-    p.add_argument("--push-N", dest="push_n", type=_finite, default=None, help="lateral (world +y) push [N]")
-    p.add_argument("--push-at", type=_non_negative, default=None, help="push start, episode time [s]")
-    p.add_argument("--push-duration", type=_positive, default=None, help="push length [s] (default 0.2)")
-    p.add_argument("--friction", type=_positive, default=None, help="ground friction coefficient")
-    p.add_argument("--mass-scale", type=_positive, default=None, help="factor on the plant's mass/inertia")
+    p.add_argument(
+        "--push-N", dest="push_n", type=finite_float, default=None, help="lateral (world +y) push [N]"
+    )
+    p.add_argument("--push-at", type=non_negative_float, default=None, help="push start, episode time [s]")
+    p.add_argument("--push-duration", type=positive_float, default=None, help="push length [s] (default 0.2)")
+    p.add_argument("--friction", type=positive_float, default=None, help="ground friction coefficient")
+    p.add_argument(
+        "--mass-scale", type=positive_float, default=None, help="factor on the plant's mass/inertia"
+    )
     p.add_argument("--backend", choices=("pybullet", "srb"), default="pybullet")
     p.add_argument("--video", action="store_true", help="also write video.mp4 (rgb_array frames)")
     p.add_argument(

@@ -103,6 +103,7 @@ from policies.export import (
     resolve_model_path,
     vecnormalize_path_for,
 )
+from rfmpc.cli_args import MAX_SEED, float_in, int_at_least, seed_int
 from rfmpc.errors import ConfigError
 from train.policy_io import check_policy_matches, load_model, policy_metadata, read_metadata, write_metadata
 
@@ -111,7 +112,6 @@ MODEL_NAME = "model.zip"
 SUMMARY_NAME = "train_summary.json"
 LAST_EPISODES = 20
 """Number of most recent episodes averaged in ``train_summary.json``."""
-MAX_SEED = 2**32 - 1
 """Seeds go to ``numpy.random.seed`` (and env copy ``i`` gets ``seed + i``): 0 .. 2**32 - 1."""
 LOG_STD_RANGE = (-10.0, 2.0)
 """Accepted ``log_std_init``: a standard deviation of 4.5e-5 .. 7.4 (the actions live in [-1, 1])."""
@@ -545,47 +545,6 @@ def _load_obs_normalizer(path):
 
 
 # --- command line ---------------------------------------------------------------------------------
-def _int_at_least(minimum: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {value}")
-        return value
-
-    parse.__name__ = f"integer >= {minimum}"
-    return parse
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_SEED}], got {text!r}") from None
-    if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_SEED}], got {value}")
-    return value
-
-
-def _float_in(low: float, high: float, low_open: bool = False):
-    interval = f"{'(' if low_open else '['}{low:g}, {high:g}]"
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a number in {interval}, got {text!r}") from None
-        inside = (value > low if low_open else value >= low) and value <= high
-        if not (math.isfinite(value) and inside):
-            raise argparse.ArgumentTypeError(f"must be a number in {interval}, got {text}")
-        return value
-
-    parse.__name__ = f"number in {interval}"
-    return parse
-
-
 def panther_env_ids() -> list[str]:
     """The registered ``Panther/*`` Gymnasium ids, sorted."""
     return sorted(i for i in gymnasium.registry if i.startswith("Panther/"))
@@ -598,38 +557,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", default="srb", choices=("srb", "pybullet"))
     p.add_argument(
         "--timesteps",
-        type=_int_at_least(1),
+        type=int_at_least(1),
         required=True,
         help="total environment steps (decisions), at least one rollout (--n-steps x --n-envs)",
     )
-    p.add_argument("--seed", type=_seed, default=0, help=f"0 .. {MAX_SEED}")
+    p.add_argument("--seed", type=seed_int, default=0, help=f"0 .. {MAX_SEED}")
     p.add_argument("--out", required=True, help="output directory (under runs/); created")
-    p.add_argument("--n-envs", type=_int_at_least(1), default=1, help="environment copies (DummyVecEnv)")
+    p.add_argument("--n-envs", type=int_at_least(1), default=1, help="environment copies (DummyVecEnv)")
     p.add_argument(
-        "--checkpoint-every", type=_int_at_least(0), default=10_000, help="env steps per checkpoint; 0: none"
+        "--checkpoint-every", type=int_at_least(0), default=10_000, help="env steps per checkpoint; 0: none"
     )
     p.add_argument("--resume", default=None, help="a saved model .zip to continue training")
     p.add_argument(
         "--log-std-init",
-        type=_float_in(*LOG_STD_RANGE),
+        type=float_in(*LOG_STD_RANGE),
         default=PPOConfig.log_std_init,
         help=f"initial log std of the Gaussian policy, in {list(LOG_STD_RANGE)}",
     )
     p.add_argument(
         "--n-steps",
-        type=_int_at_least(2),
+        type=int_at_least(2),
         default=PPOConfig.n_steps,
         help="rollout length per env copy (>= 2)",
     )
     p.add_argument(
         "--batch-size",
-        type=_int_at_least(2),
+        type=int_at_least(2),
         default=PPOConfig.batch_size,
         help="minibatch size (>= 2), a divisor of --n-steps x --n-envs",
     )
     p.add_argument(
         "--learning-rate",
-        type=_float_in(0.0, 1.0, low_open=True),
+        type=float_in(0.0, 1.0, low_open=True),
         default=PPOConfig.learning_rate,
         help="in (0, 1]",
     )

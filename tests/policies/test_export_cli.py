@@ -13,6 +13,7 @@ import torch
 from stable_baselines3.common.vec_env import VecNormalize
 
 from policies.export import TRAINING_METADATA_ATTRIBUTE, load_policy, main
+from tests.cli import exit_2
 from train.ppo import PPOConfig, build_model, make_vec_env
 
 torch.set_num_threads(1)
@@ -40,54 +41,45 @@ def model_path(venv, tmp_path_factory):
     return path
 
 
-def _exit_2(argv: list[str], capsys) -> str:
-    with pytest.raises(SystemExit) as info:
-        main(argv)
-    captured = capsys.readouterr()
-    assert info.value.code == 2, captured
-    lines = captured.err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"{PROG}: error: "), captured.err
-    assert "Traceback" not in captured.err and captured.out == ""
-    return lines[0]
-
-
 def test_missing_or_foreign_model(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     out = ["--out", "sub/policy.pt"]
-    assert _exit_2(["--model", "missing.zip", *out], capsys).endswith("--model missing.zip does not exist")
+    assert exit_2(main, PROG, ["--model", "missing.zip", *out], capsys).endswith(
+        "--model missing.zip does not exist"
+    )
     Path("notes.zip").write_text("not a zip\n")
-    line = _exit_2(["--model", "notes.zip", *out], capsys)
+    line = exit_2(main, PROG, ["--model", "notes.zip", *out], capsys)
     assert line.endswith("--model notes.zip is not a stable-baselines3 PPO zip (not a zip file)")
     with zipfile.ZipFile("other.zip", "w") as archive:
         archive.writestr("readme.txt", "hello")
-    assert "no 'data' and 'policy.pth'" in _exit_2(["--model", "other.zip", *out], capsys)
+    assert "no 'data' and 'policy.pth'" in exit_2(main, PROG, ["--model", "other.zip", *out], capsys)
     assert sorted(os.listdir(tmp_path)) == ["notes.zip", "other.zip"]  # no sub/, no policy.pt
 
 
 def test_bad_out(model_path, tmp_path, capsys):
     model = ["--model", str(model_path)]
-    assert "is a directory; give a file path" in _exit_2([*model, "--out", str(tmp_path)], capsys)
+    assert "is a directory; give a file path" in exit_2(main, PROG, [*model, "--out", str(tmp_path)], capsys)
     (tmp_path / "file").write_text("x")
-    line = _exit_2([*model, "--out", str(tmp_path / "file" / "policy.pt")], capsys)
+    line = exit_2(main, PROG, [*model, "--out", str(tmp_path / "file" / "policy.pt")], capsys)
     assert "is a file, not a directory" in line
-    assert "is the --model file" in _exit_2([*model, "--out", str(model_path)], capsys)
-    assert "--out must not be empty" in _exit_2([*model, "--out", ""], capsys)
+    assert "is the --model file" in exit_2(main, PROG, [*model, "--out", str(model_path)], capsys)
+    assert "--out must not be empty" in exit_2(main, PROG, [*model, "--out", ""], capsys)
     assert sorted(os.listdir(tmp_path)) == ["file"] and zipfile.is_zipfile(model_path)
 
 
 def test_bad_vecnormalize(model_path, venv, tmp_path, capsys):
     base = ["--model", str(model_path), "--out", str(tmp_path / "new" / "policy.pt")]
-    line = _exit_2([*base, "--vecnormalize", str(tmp_path / "nope.pkl")], capsys)
+    line = exit_2(main, PROG, [*base, "--vecnormalize", str(tmp_path / "nope.pkl")], capsys)
     assert line.endswith(f"--vecnormalize {tmp_path / 'nope.pkl'} does not exist")
     garbage = tmp_path / "garbage.pkl"
     garbage.write_bytes(pickle.dumps({"not": "a VecNormalize"}))
-    assert "is not readable VecNormalize statistics" in _exit_2(
-        [*base, "--vecnormalize", str(garbage)], capsys
+    assert "is not readable VecNormalize statistics" in exit_2(
+        main, PROG, [*base, "--vecnormalize", str(garbage)], capsys
     )
     wrong = VecNormalize(venv, norm_obs=True, norm_reward=False)
     wrong.obs_rms.mean, wrong.obs_rms.var = np.zeros(10), np.ones(10)
     wrong.save(str(tmp_path / "wrong.pkl"))
-    line = _exit_2([*base, "--vecnormalize", str(tmp_path / "wrong.pkl")], capsys)
+    line = exit_2(main, PROG, [*base, "--vecnormalize", str(tmp_path / "wrong.pkl")], capsys)
     assert "shape (10,), the model needs (68,)" in line
     assert not (tmp_path / "new").exists()
 

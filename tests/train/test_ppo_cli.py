@@ -14,6 +14,7 @@ import torch
 from stable_baselines3 import PPO
 
 from policies.export import TRAINING_METADATA_ATTRIBUTE
+from tests.cli import exit_2
 from train.policy_io import metadata_path_for
 from train.ppo import MODEL_NAME, SUMMARY_NAME, main
 
@@ -22,18 +23,6 @@ torch.set_num_threads(1)
 REPO_ROOT = Path(__file__).resolve().parents[2]
 PROG = "python -m train.ppo"
 TINY = ["--n-steps", "64", "--batch-size", "32", "--checkpoint-every", "0", "--verbose", "0"]
-
-
-def _exit_2(argv: list[str], capsys) -> str:
-    """Run ``main(argv)``, expect SystemExit(2); returns its one stderr line."""
-    with pytest.raises(SystemExit) as info:
-        main(argv)
-    captured = capsys.readouterr()
-    assert info.value.code == 2, captured
-    lines = captured.err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"{PROG}: error: "), captured.err
-    assert "Traceback" not in captured.err and captured.out == ""
-    return lines[0]
 
 
 @pytest.fixture(scope="module")
@@ -79,24 +68,26 @@ def run(tmp_path_factory):
 def test_bad_option_exits_2_and_creates_nothing(extra, expected, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)  # a relative --resume resolves here
     out = tmp_path / "run"
-    line = _exit_2(["--timesteps", "128", *TINY, "--out", str(out), *extra], capsys)
+    line = exit_2(main, PROG, ["--timesteps", "128", *TINY, "--out", str(out), *extra], capsys)
     assert expected in line
     assert ".zip.zip" not in line
     assert sorted(os.listdir(tmp_path)) == []  # no run folder, nothing else
 
 
 def test_missing_required_options_are_one_line(tmp_path, capsys):
-    line = _exit_2(["--out", str(tmp_path / "run")], capsys)
+    line = exit_2(main, PROG, ["--out", str(tmp_path / "run")], capsys)
     assert "--timesteps" in line and not (tmp_path / "run").exists()
 
 
 def test_out_must_be_a_directory(tmp_path, capsys):
     existing = tmp_path / "notes.txt"
     existing.write_text("keep me\n")
-    assert "is an existing file" in _exit_2(["--timesteps", "128", *TINY, "--out", str(existing)], capsys)
-    line = _exit_2(["--timesteps", "128", *TINY, "--out", str(existing / "run")], capsys)
+    assert "is an existing file" in exit_2(
+        main, PROG, ["--timesteps", "128", *TINY, "--out", str(existing)], capsys
+    )
+    line = exit_2(main, PROG, ["--timesteps", "128", *TINY, "--out", str(existing / "run")], capsys)
     assert "is a file, not a directory" in line
-    assert "--out must not be empty" in _exit_2(["--timesteps", "128", *TINY, "--out", ""], capsys)
+    assert "--out must not be empty" in exit_2(main, PROG, ["--timesteps", "128", *TINY, "--out", ""], capsys)
     assert existing.read_text() == "keep me\n" and sorted(os.listdir(tmp_path)) == ["notes.txt"]
 
 
@@ -105,17 +96,17 @@ def test_resume_refuses_foreign_files_and_other_envs(run, tmp_path, capsys):
     text.write_text("not a zip\n")
     out = tmp_path / "resumed"
     base = ["--timesteps", "256", *TINY, "--out", str(out)]
-    line = _exit_2([*base, "--resume", str(text)], capsys)
+    line = exit_2(main, PROG, [*base, "--resume", str(text)], capsys)
     assert f"--resume {text} is not a stable-baselines3 PPO zip" in line
     model = str(run["out"] / MODEL_NAME)
-    line = _exit_2([*base, "--resume", model, "--env", "Panther/Pose-v0"], capsys)
+    line = exit_2(main, PROG, [*base, "--resume", model, "--env", "Panther/Pose-v0"], capsys)
     assert line.endswith(f"--resume {model} was trained on Panther/Trot-v0, not Panther/Pose-v0")
     checkpoint = str(run["out"] / "checkpoints" / "ppo_64_steps.zip")
-    line = _exit_2([*base, "--resume", checkpoint, "--env", "Panther/Pose-v0"], capsys)
+    line = exit_2(main, PROG, [*base, "--resume", checkpoint, "--env", "Panther/Pose-v0"], capsys)
     assert "was trained on Panther/Trot-v0" in line  # checkpoints carry the metadata too
-    line = _exit_2(["--timesteps", "128", *TINY, "--out", str(out), "--resume", model], capsys)
+    line = exit_2(main, PROG, ["--timesteps", "128", *TINY, "--out", str(out), "--resume", model], capsys)
     assert "--timesteps 128 is not above the 128 steps" in line
-    line = _exit_2(["--timesteps", "150", *TINY, "--out", str(out), "--resume", model], capsys)
+    line = exit_2(main, PROG, ["--timesteps", "150", *TINY, "--out", str(out), "--resume", model], capsys)
     assert "less than one PPO rollout of 64 steps (n_steps 64 of --resume" in line
     assert not out.exists()
 
