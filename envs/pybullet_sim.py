@@ -187,7 +187,8 @@ class PyBulletPanther:
         position, orientation = self._base_pose(self.body_id)
         velocity, omega_world = self._base_velocity(self.body_id)
         rotation = rotation_from_quaternion(orientation)
-        q, dq = np.array([state[:2] for state in self._joint_states(self.body_id, self.joint_ids)]).T.copy()
+        states = self._joint_states(self.body_id, self.joint_ids)
+        q, dq = np.array([state[0] for state in states]), np.array([state[1] for state in states])
         touching = None
         if contacts:
             feet = {c[3] for c in self.client.getContactPoints(self.body_id, self.ground)}
