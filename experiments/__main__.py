@@ -6,10 +6,19 @@ import sys
 from collections.abc import Callable
 from types import ModuleType
 
-from experiments import bound, linearization_schemes, pose_demo, singularity_sweep, trot, twist_jump
+from experiments import (
+    backflip_plan,
+    bound,
+    linearization_schemes,
+    pose_demo,
+    singularity_sweep,
+    trot,
+    twist_jump,
+)
 
 PROG = "python -m experiments"
 MODULES: dict[str, ModuleType] = {
+    "backflip-plan": backflip_plan,
     "bound": bound,
     "linearization-schemes": linearization_schemes,
     "pose-demo": pose_demo,

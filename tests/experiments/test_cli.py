@@ -297,3 +297,23 @@ def test_twist_jump_reoptimize_without_casadi_is_a_one_line_error(tmp_path, caps
 
     monkeypatch.setattr(importlib.util, "find_spec", find_spec)
     assert_rejected(capsys, tmp_path, ["twist-jump", "--reoptimize"], "needs CasADi", "trajopt")
+
+
+def test_backflip_plan_writes_its_plot_plan_and_metrics_from_the_cache(tmp_path):
+    from experiments import backflip_plan
+
+    metrics = backflip_plan.main(["--stage-mm", "130", "--out", str(tmp_path)])
+    assert metrics["source"] == "cache" and metrics["ipopt_status"] == "Solve_Succeeded"
+    assert metrics["min_kappa_inv"] < 0.1 and metrics["upright_at_s"] is not None
+    for name in ("backflip_plan.png", "backflip_plan.json", "metrics.json"):
+        assert (tmp_path / name).stat().st_size > 0
+
+
+@pytest.mark.parametrize("bad", [["--stage-mm", "500"], ["--stage-mm", "-1"], ["--stage-mm", "8.5"]])
+def test_backflip_plan_refuses_stages_it_cannot_build(bad, tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "experiments", "backflip-plan", *bad, "--out", str(tmp_path / "run")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()

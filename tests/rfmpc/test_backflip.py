@@ -1,0 +1,104 @@
+"""The backflip plan: the cached solutions are solutions of the problem they claim to solve."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rfmpc.backflip import (
+    CACHED_STAGES_MM,
+    BackflipSpec,
+    cached_plan,
+    hip_positions,
+    initial_pose,
+    pair_torque,
+    plan_residual,
+)
+from rfmpc.errors import ConfigError
+from rfmpc.robot import GRAVITY_MPS2, PANTHER
+
+
+@pytest.mark.parametrize("stage_mm", CACHED_STAGES_MM)
+def test_every_cached_plan_satisfies_its_constraints(stage_mm):
+    plan, spec = cached_plan(stage_mm), BackflipSpec(stage_m=stage_mm / 1000)
+    assert plan.status == "Solve_Succeeded" and plan.variables == 10 * spec.n_knots + 3
+    assert plan_residual(plan) < 1e-8  # the collocated dynamics hold
+    p0, theta0, front, hind = initial_pose(spec.stage_m)
+    np.testing.assert_allclose(plan.states[0], [*p0, theta0, 0, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(plan.front_foot, front) and np.testing.assert_allclose(plan.hind_foot, hind)
+    phase = spec.phase_of_knot()
+    front_on = np.arange(spec.n_knots) < spec.knots[0] - 1
+    hind_on = np.arange(spec.n_knots) < spec.knots[0] + spec.knots[1] - 2
+    assert np.abs(plan.forces[~front_on, :2]).max() < 1e-9 and np.abs(plan.forces[~hind_on, 2:]).max() < 1e-9
+    for on, columns, foot in (
+        (front_on, slice(0, 2), plan.front_foot),
+        (hind_on, slice(2, 4), plan.hind_foot),
+    ):
+        fx, fz = plan.forces[on, columns].T
+        assert (fz >= -1e-7).all() and (fz <= spec.max_pair_force_N + 1e-6).all()
+        assert (np.abs(fx) <= spec.friction * fz + 1e-6).all()
+        for state in plan.states[on]:
+            hip = hip_positions(state[:2], state[2])[0 if foot is plan.front_foot else 1]
+            assert spec.reach_m[0] - 1e-6 <= np.linalg.norm(hip - foot) <= spec.reach_m[1] + 1e-6
+    end = plan.states[-1]
+    assert abs(end[2] + math.pi) <= spec.landing_pitch_tolerance_rad + 1e-6  # upside down
+    assert spec.landing_height_m[0] - 1e-6 <= end[1] <= spec.landing_height_m[1] + 1e-6
+    assert phase[-1] == 2 and plan.phase_end_s[-1] == pytest.approx(plan.t[-1])
+
+
+def test_the_80_mm_plan_passes_upright_in_the_hind_stance():
+    plan = cached_plan(80)
+    t = np.linspace(0.0, plan.t[-1], 2001)
+    theta = plan.sample(t)[0][:, 2]
+    upright = t[np.argmax(theta <= -0.5 * math.pi)]
+    assert plan.phase_end_s[0] < upright < plan.phase_end_s[1]  # measured 0.316 s (paper: about 0.3 s)
+    # the pitch turns one way (log(R)_y monotonic), but for a 4e-6 rad nose-down wobble in the first
+    # 20 ms (measured)
+    assert np.all(np.diff(theta) <= 1e-5) and np.all(np.diff(theta[t > 0.05]) < 0.0)
+
+
+def test_sampling_reproduces_the_knots_and_the_dynamics_between_them():
+    plan = cached_plan(80)
+    states, forces = plan.sample(plan.t)
+    np.testing.assert_allclose(states, plan.states, atol=1e-12)
+    np.testing.assert_allclose(forces, plan.forces, atol=1e-12)
+    # between knots: the velocity is the derivative of the sampled position (the quadratic)
+    t = np.linspace(0.01, plan.t[-1] - 0.01, 200)
+    h = 1e-6
+    ahead, behind = plan.sample(t + h)[0], plan.sample(t - h)[0]
+    np.testing.assert_allclose((ahead[:, :3] - behind[:, :3]) / (2 * h), plan.sample(t)[0][:, 3:], atol=1e-6)
+
+
+def test_pair_torque_is_r_cross_f_about_y():
+    r = np.array([0.1, -0.2])  # foot relative to CoM (x, z)
+    f = np.array([3.0, 5.0])
+    expected = np.cross(np.array([r[0], 0.0, r[1]]), np.array([f[0], 0.0, f[1]]))[1]
+    assert pair_torque(np.zeros(2), r, f[None])[0] == pytest.approx(expected)
+
+
+def test_a_fresh_solve_reproduces_the_cache():
+    pytest.importorskip("casadi")
+    from rfmpc.backflip_trajopt import solve_backflip
+
+    plan = solve_backflip(BackflipSpec(stage_m=0.08))
+    cached = cached_plan(80)
+    assert plan.status == "Solve_Succeeded"
+    np.testing.assert_allclose(plan.states, cached.states, atol=1e-6)
+    np.testing.assert_allclose(plan.forces, cached.forces, atol=1e-4)
+
+
+def test_uncached_heights_and_bad_specs_are_refused():
+    with pytest.raises(ConfigError, match="no cached backflip plan"):
+        cached_plan(90)
+    with pytest.raises(ConfigError, match="stage_m"):
+        BackflipSpec(stage_m=0.5)
+    with pytest.raises(ConfigError, match="knots"):
+        BackflipSpec(knots=(1, 10, 10))
+
+
+def test_the_initial_pose_stands_both_pairs_at_the_nominal_hip_height():
+    p, theta, front, hind = initial_pose(0.08)
+    front_hip, hind_hip = hip_positions(p, theta)
+    assert front_hip[1] - front[1] == pytest.approx(PANTHER.nominal_height_m)
+    assert hind_hip[1] - hind[1] == pytest.approx(PANTHER.nominal_height_m)
+    assert front_hip[0] == pytest.approx(front[0]) and GRAVITY_MPS2 > 0
