@@ -56,7 +56,7 @@ class SRBSimulator:
     Args:
         robot: mass and inertia.
         state: initial body state.
-        p_feet_world: (4, 3) initial feet (projected onto the ground).
+        p_feet_world: (4, 3) initial feet.
         physics_dt_s: integration step [s] (1 ms or finer in the studies).
         ground: the ground plane.
         friction: None (the paper's studies: every commanded force is applied), or the ground's
@@ -65,6 +65,8 @@ class SRBSimulator:
             what a ground more slippery than the MPC assumes can transmit).
         ground_motion: for a moving support (the rocking platform), ``t -> (R (3, 3), origin (3,))``
             of the ground's frame in {S}, its surface the frame's x-y plane; stance feet move with it.
+        project_feet: put the initial feet on the ground plane (False: keep them where given, e.g.
+            on a stage that only they stand on; later touchdowns are still projected).
     """
 
     def __init__(
@@ -76,6 +78,7 @@ class SRBSimulator:
         ground: GroundPlane | None = None,
         friction: float | None = None,
         ground_motion: Callable[[float], tuple[np.ndarray, np.ndarray]] | None = None,
+        project_feet: bool = True,
     ) -> None:
         if friction is not None and not friction > 0.0:
             raise ConfigError(f"friction must be > 0, got {friction}")
@@ -87,7 +90,8 @@ class SRBSimulator:
         self.state = state
         self.t = 0.0
         self._move_ground()
-        self.feet = self.ground.project(np.array(p_feet_world, dtype=float))
+        feet = np.array(p_feet_world, dtype=float)
+        self.feet = self.ground.project(feet) if project_feet else feet
         self._feet_on_ground = self._to_ground_frame(self.feet)
         self._stance = np.ones(4, dtype=bool)
 

@@ -8,6 +8,7 @@ from types import ModuleType
 
 from experiments import (
     backflip_plan,
+    backflip_srb,
     bound,
     linearization_schemes,
     pose_demo,
@@ -19,6 +20,7 @@ from experiments import (
 PROG = "python -m experiments"
 MODULES: dict[str, ModuleType] = {
     "backflip-plan": backflip_plan,
+    "backflip-srb": backflip_srb,
     "bound": bound,
     "linearization-schemes": linearization_schemes,
     "pose-demo": pose_demo,

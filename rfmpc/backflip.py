@@ -27,7 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from rfmpc.errors import ConfigError
+from rfmpc.reference import HorizonReference
 from rfmpc.robot import GRAVITY_MPS2, PANTHER, RobotParams
+from rfmpc.so3 import rot_y
+from rfmpc.srb import BodyState
 
 PLANS_DIR = Path(__file__).with_name("data")
 """Where the package keeps solved plans, one JSON file per stage height."""
@@ -239,3 +242,78 @@ def plan_residual(plan: BackflipPlan, robot: RobotParams = PANTHER) -> float:
     h = np.diff(plan.t)[:, None]
     defect = x[1:] - x[:-1] - 0.5 * h * (derivative[1:] + derivative[:-1])
     return float(np.abs(defect).max())
+
+
+def feet_world(plan: BackflipPlan, robot: RobotParams = PANTHER) -> np.ndarray:
+    """(4, 3) the stance feet FL, FR, HL, HR in {S} [m]: each pair at its sagittal foot, the legs
+    of a pair under their shoulders (y = +-(W/2 + d))."""
+    y = robot.shoulder_positions_body[:, 1]
+    xz = np.array([plan.front_foot, plan.front_foot, plan.hind_foot, plan.hind_foot])
+    return np.column_stack([xz[:, 0], y, xz[:, 1]])
+
+
+def body_state_at(plan: BackflipPlan, t_s: float) -> BodyState:
+    """The plan's 3-D body state at ``t_s`` [s]: CoM at y = 0, R = R_y(theta), omega_body = (0,
+    pitch rate, 0) (a rotation about y has the same axis in {S} and {B})."""
+    state = plan.sample(t_s)[0][0]
+    return BodyState(
+        np.array([state[0], 0.0, state[1]]), np.array([state[3], 0.0, state[4]]), rot_y(state[2]),
+        np.array([0.0, state[5], 0.0]),
+    )  # fmt: skip
+
+
+class BackflipContacts:
+    """The plan's fixed contact sequence as a :class:`rfmpc.locomotion.ContactPlan`: the front legs
+    in stance in phase 0, the hind legs until the end of phase 1, no leg after."""
+
+    def __init__(self, plan: BackflipPlan) -> None:
+        self.plan = plan
+        ends = plan.phase_end_s
+        self._liftoff = np.array([ends[0], ends[0], ends[1], ends[1]])
+        self._touchdown = float(ends[2])
+
+    @property
+    def stance_duration_s(self) -> float:
+        """The hind legs' stance (both stance phases) [s] (for eq. 50's footholds)."""
+        return float(self.plan.phase_end_s[1])
+
+    def in_stance(self, t_s) -> np.ndarray:
+        """(4,) bool (or (n, 4) for n times): legs in stance at ``t_s``."""
+        t = np.asarray(t_s, dtype=float)
+        return t[..., None] < self._liftoff - 1e-9
+
+    def swing_progress(self, t_s: float) -> np.ndarray:
+        """(4,) time since lift-off over the flight to touchdown, in [0, 1]; 0 in stance."""
+        span = np.maximum(self._touchdown - self._liftoff, 1e-9)
+        progress = np.clip((t_s - self._liftoff) / span, 0.0, 1.0)
+        return np.where(self.in_stance(t_s), 0.0, progress)
+
+    def contact_schedule(self, t_s: float, n_steps: int, dt_s: float) -> np.ndarray:
+        """(n_steps, 4) bool stance at t + k dt_s."""
+        return self.in_stance(t_s + dt_s * np.arange(n_steps))
+
+
+class BackflipReference:
+    """The plan as a :class:`rfmpc.reference_sources.ReferenceSource`: states sampled at
+    t + k T_pred (k = 0..N), each pair's force split over its two legs (zero where a leg is not in
+    the schedule's stance)."""
+
+    def __init__(self, plan: BackflipPlan) -> None:
+        self.plan = plan
+
+    def horizon(
+        self, t_s: float, contact: np.ndarray, dt_pred_s: float, state: BodyState, p_feet_world: np.ndarray
+    ) -> HorizonReference:
+        """The reference over the horizon of an update at ``t_s`` [s] (contact (N, 4))."""
+        n = contact.shape[0]
+        states, pair_forces = self.plan.sample(t_s + dt_pred_s * np.arange(n + 1))
+        zeros = np.zeros(n + 1)
+        p = np.column_stack([states[:, 0], zeros, states[:, 1]])
+        v = np.column_stack([states[:, 3], zeros, states[:, 4]])
+        rotations = np.stack([rot_y(theta) for theta in states[:, 2]])
+        omega = np.column_stack([zeros, states[:, 5], zeros])
+        forces = np.zeros((n, 4, 3))
+        forces[:, :2, 0], forces[:, :2, 2] = 0.5 * pair_forces[:-1, 0:1], 0.5 * pair_forces[:-1, 1:2]
+        forces[:, 2:, 0], forces[:, 2:, 2] = 0.5 * pair_forces[:-1, 2:3], 0.5 * pair_forces[:-1, 3:4]
+        forces = np.where(contact[:, :, None], forces, 0.0)
+        return HorizonReference(p, v, rotations, omega, forces, contact)

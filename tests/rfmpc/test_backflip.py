@@ -102,3 +102,29 @@ def test_the_initial_pose_stands_both_pairs_at_the_nominal_hip_height():
     assert front_hip[1] - front[1] == pytest.approx(PANTHER.nominal_height_m)
     assert hind_hip[1] - hind[1] == pytest.approx(PANTHER.nominal_height_m)
     assert front_hip[0] == pytest.approx(front[0]) and GRAVITY_MPS2 > 0
+
+
+def test_the_contact_plan_and_the_reference_follow_the_plan():
+    from rfmpc.backflip import BackflipContacts, BackflipReference, body_state_at, feet_world
+
+    plan = cached_plan(80)
+    contacts, reference = BackflipContacts(plan), BackflipReference(plan)
+    front_off, hind_off, touchdown = plan.phase_end_s
+    np.testing.assert_array_equal(contacts.in_stance(0.5 * front_off), [True] * 4)
+    np.testing.assert_array_equal(
+        contacts.in_stance(0.5 * (front_off + hind_off)), [False, False, True, True]
+    )
+    np.testing.assert_array_equal(contacts.in_stance(hind_off + 0.01), [False] * 4)
+    assert contacts.in_stance(np.array([0.0, touchdown])).shape == (2, 4)
+    assert contacts.swing_progress(0.5 * (hind_off + touchdown))[0] > 0.5
+    schedule = contacts.contact_schedule(0.1, 6, 0.02)
+    horizon = reference.horizon(0.1, schedule, 0.02, body_state_at(plan, 0.1), feet_world(plan))
+    states, pair = plan.sample(0.1 + 0.02 * np.arange(7))
+    np.testing.assert_allclose(horizon.p_com_world[:, [0, 2]], states[:, :2], atol=1e-12)
+    np.testing.assert_allclose(horizon.omega_body[:, 1], states[:, 5], atol=1e-12)
+    legs = np.where(schedule[:, :, None], horizon.forces_world, 0.0)
+    np.testing.assert_allclose(
+        legs[:, 0, [0, 2]] + legs[:, 1, [0, 2]], np.where(schedule[:, :1], pair[:-1, :2], 0.0)
+    )
+    assert not horizon.forces_world[:, :, 1].any()  # sagittal: no lateral force
+    assert feet_world(plan)[0, 1] == pytest.approx(-feet_world(plan)[1, 1])
