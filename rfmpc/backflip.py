@@ -28,7 +28,7 @@ import numpy as np
 
 from rfmpc.errors import ConfigError
 from rfmpc.reference import HorizonReference
-from rfmpc.robot import GRAVITY_MPS2, PANTHER, RobotParams
+from rfmpc.robot import GRAVITY_MPS2, JOINT_LIMITS_RAD, PANTHER, RobotParams
 from rfmpc.so3 import rot_y
 from rfmpc.srb import BodyState
 
@@ -52,7 +52,9 @@ class BackflipSpec:
         phase_s_bounds: (low, high) duration of each phase [s] (the paper's front stance lasts
             about 0.12 s and the body passes upright about 0.3 s in, in the hind stance).
         reach_m: (shortest, longest) distance from a hip to its stance foot [m] (the leg's
-            2 x 0.14 m, with margins).
+            2 x 0.14 m, with margins; the knee's range follows from it).
+        hip_range_rad: (low, high) hip angle of a stance leg [rad], from its two-link inverse
+            kinematics (the robot's joint range, :data:`rfmpc.robot.JOINT_LIMITS_RAD`, less 0.05 rad).
         friction: Coulomb coefficient of the friction constraint (below the MPC's 1.0, for margin).
         max_pair_force_N: largest normal force of a leg pair [N].
         landing_height_m: (low, high) CoM height at touchdown [m].
@@ -69,6 +71,10 @@ class BackflipSpec:
     knots: tuple[int, int, int] = (9, 10, 10)
     phase_s_bounds: tuple[tuple[float, float], ...] = ((0.1, 0.15), (0.15, 0.35), (0.1, 0.4))
     reach_m: tuple[float, float] = (0.08, 0.265)
+    hip_range_rad: tuple[float, float] = (
+        JOINT_LIMITS_RAD["hip"][0] + 0.05,
+        JOINT_LIMITS_RAD["hip"][1] - 0.05,
+    )
     friction: float = 0.7
     max_pair_force_N: float = 150.0
     landing_height_m: tuple[float, float] = (0.17, 0.24)
@@ -105,6 +111,23 @@ def hip_positions(
     half = 0.5 * robot.body_length_m
     axis = np.array([math.cos(theta), -math.sin(theta)])
     return p_xz + half * axis, p_xz - half * axis
+
+
+def sagittal_leg_angles(
+    theta: float, hip_xz: np.ndarray, foot_xz: np.ndarray, robot: RobotParams = PANTHER
+) -> tuple[float, float]:
+    """(hip, knee) angles [rad] of the knee-backward two-link leg, abduction zero, from the hip
+    (x, z) to the foot contact point (x, z) in {S}, the body at pitch ``theta`` (the kinematics end
+    at the foot sphere's centre; the hip angle is continuous past +-pi/2, where the foot passes
+    the body's x axis)."""
+    dx, dz = foot_xz[0] - hip_xz[0], foot_xz[1] + robot.foot_radius_m - hip_xz[1]
+    x_b = math.cos(theta) * dx - math.sin(theta) * dz
+    z_b = math.sin(theta) * dx + math.cos(theta) * dz
+    l1, l2 = robot.thigh_length_m, robot.shank_length_m
+    reach = min(max(math.hypot(x_b, z_b), abs(l1 - l2) + 1e-9), l1 + l2 - 1e-9)
+    q_knee = -math.acos((reach * reach - l1 * l1 - l2 * l2) / (2.0 * l1 * l2))
+    q_hip = math.atan2(-x_b, -z_b) + math.atan2(l2 * math.sin(-q_knee), l1 + l2 * math.cos(q_knee))
+    return q_hip, q_knee
 
 
 def initial_pose(

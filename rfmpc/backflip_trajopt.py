@@ -12,7 +12,8 @@ hind fx, fz) at every knot, and the three phase durations (:class:`rfmpc.backfli
   pair on the ground until the end of the hind stance, no force in flight (forces vanish at each
   lift-off knot);
 - unilateral contact and friction, |f_x| <= mu f_z, 0 <= f_z <= the pair's limit;
-- kinematic reachability of every stance foot from its hip;
+- kinematic reachability of every stance foot from its hip (distance, and the hip angle of the
+  leg's inverse kinematics within the joint range);
 - no collision of the body box's corners with the ground and the stage (a smooth step of height
   ``stage_m`` 4 cm behind the front feet);
 - the start at rest with the front feet on the stage (:func:`rfmpc.backflip.initial_pose`), and the
@@ -104,6 +105,11 @@ def solve_backflip(spec: BackflipSpec | None = None, robot: RobotParams = PANTHE
             opti.subject_to(opti.bounded(-spec.friction * fz, fx, spec.friction * fz))
             reach = ca.sumsqr(hip - ca.DM(foot))
             opti.subject_to(opti.bounded(spec.reach_m[0] ** 2, reach, spec.reach_m[1] ** 2))
+            opti.subject_to(
+                opti.bounded(
+                    *spec.hip_range_rad[:1], _hip_angle(x[2], hip, foot, robot), spec.hip_range_rad[1]
+                )
+            )
         for sx in (-1.0, 1.0):  # the body box's four corners above the ground and the stage
             for sz in (-1.0, 1.0):
                 cx = x[0] + sx * BODY_HALF_LENGTH_M * ca.cos(x[2]) + sz * BODY_HALF_HEIGHT_M * ca.sin(x[2])
@@ -142,6 +148,19 @@ def solve_backflip(spec: BackflipSpec | None = None, robot: RobotParams = PANTHE
         solve_time_s=elapsed, iterations=int(stats.get("iter_count", -1)), status=str(stats["return_status"]),
         cost=float(values(cost)),
     )  # fmt: skip
+
+
+def _hip_angle(theta, hip, foot, robot: RobotParams):
+    """The hip angle of :func:`rfmpc.backflip.sagittal_leg_angles` in CasADi symbols."""
+    import casadi as ca
+
+    dx, dz = foot[0] - hip[0], foot[1] + robot.foot_radius_m - hip[1]
+    x_b = ca.cos(theta) * dx - ca.sin(theta) * dz
+    z_b = ca.sin(theta) * dx + ca.cos(theta) * dz
+    l1, l2 = robot.thigh_length_m, robot.shank_length_m
+    cos_knee = (x_b**2 + z_b**2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    sin_knee = ca.sqrt(ca.fmax(1.0 - cos_knee**2, 1e-9))  # sin(-q_knee) >= 0 on the knee-backward branch
+    return ca.atan2(-x_b, -z_b) + ca.atan2(l2 * sin_knee, l1 + l2 * cos_knee)
 
 
 def _initial_guess(opti, X, U, T, spec: BackflipSpec, p0, theta0: float, robot: RobotParams) -> None:

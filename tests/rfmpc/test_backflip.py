@@ -13,6 +13,7 @@ from rfmpc.backflip import (
     initial_pose,
     pair_torque,
     plan_residual,
+    sagittal_leg_angles,
 )
 from rfmpc.errors import ConfigError
 from rfmpc.robot import GRAVITY_MPS2, PANTHER
@@ -51,7 +52,7 @@ def test_the_80_mm_plan_passes_upright_in_the_hind_stance():
     t = np.linspace(0.0, plan.t[-1], 2001)
     theta = plan.sample(t)[0][:, 2]
     upright = t[np.argmax(theta <= -0.5 * math.pi)]
-    assert plan.phase_end_s[0] < upright < plan.phase_end_s[1]  # measured 0.316 s (paper: about 0.3 s)
+    assert plan.phase_end_s[0] < upright < plan.phase_end_s[1]  # measured 0.44 s (paper: about 0.3 s)
     # the pitch turns one way (log(R)_y monotonic), but for a 4e-6 rad nose-down wobble in the first
     # 20 ms (measured)
     assert np.all(np.diff(theta) <= 1e-5) and np.all(np.diff(theta[t > 0.05]) < 0.0)
@@ -128,3 +129,19 @@ def test_the_contact_plan_and_the_reference_follow_the_plan():
     )
     assert not horizon.forces_world[:, :, 1].any()  # sagittal: no lateral force
     assert feet_world(plan)[0, 1] == pytest.approx(-feet_world(plan)[1, 1])
+
+
+def test_the_sagittal_leg_angles_put_the_foot_where_it_is():
+    """Forward kinematics (rfmpc.leg) of the angles reproduce the foot, past +-pi/2 too."""
+    from rfmpc.leg import foot_position_leg
+    from rfmpc.so3 import rot_y
+
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        theta, a, distance = rng.uniform(-3.0, 0.5), rng.uniform(-2.8, 2.8), rng.uniform(0.09, 0.25)
+        hip = np.array([rng.uniform(-0.1, 0.1), 0.3])
+        centre = hip + distance * np.array([math.sin(a), -math.cos(a)])
+        q_hip, q_knee = sagittal_leg_angles(theta, hip, centre - [0.0, PANTHER.foot_radius_m])
+        foot_leg = foot_position_leg(0, np.array([0.0, q_hip, q_knee]), PANTHER)  # {B}, from the hip
+        foot_world = np.array([hip[0], 0.0, hip[1]]) + rot_y(theta) @ [foot_leg[0], 0.0, foot_leg[2]]
+        np.testing.assert_allclose(foot_world[[0, 2]], centre, atol=1e-9)
