@@ -28,7 +28,7 @@ import numpy as np
 
 from rfmpc.errors import ConfigError
 from rfmpc.reference import HorizonReference
-from rfmpc.robot import GRAVITY_MPS2, JOINT_LIMITS_RAD, PANTHER, RobotParams
+from rfmpc.robot import GRAVITY_MPS2, PANTHER, RobotParams
 from rfmpc.so3 import rot_y
 from rfmpc.srb import BodyState
 
@@ -54,7 +54,8 @@ class BackflipSpec:
         reach_m: (shortest, longest) distance from a hip to its stance foot [m] (the leg's
             2 x 0.14 m, with margins; the knee's range follows from it).
         hip_range_rad: (low, high) hip angle of a stance leg [rad], from its two-link inverse
-            kinematics (the robot's joint range, :data:`rfmpc.robot.JOINT_LIMITS_RAD`, less 0.05 rad).
+            kinematics (within the robot's joint range, :data:`rfmpc.robot.JOINT_LIMITS_RAD`: a
+            stance foot stays below the hip's horizontal plus 0.6 rad).
         friction: Coulomb coefficient of the friction constraint (below the MPC's 1.0, for margin).
         max_pair_force_N: largest normal force of a leg pair [N].
         landing_height_m: (low, high) CoM height at touchdown [m].
@@ -62,6 +63,7 @@ class BackflipSpec:
         landing_pitch_tolerance_rad: allowed deviation from it at touchdown [rad].
         max_landing_rate_radps: largest |pitch rate| at touchdown [rad/s].
         max_landing_speed_mps: largest downward CoM speed at touchdown [m/s].
+        max_landing_vx_mps: largest horizontal CoM speed at touchdown [m/s].
         clearance_m: body corners stay this far above the ground and the stage [m].
         smoothness_weight: weight of the squared force change between knots against the squared
             forces in the cost.
@@ -71,17 +73,15 @@ class BackflipSpec:
     knots: tuple[int, int, int] = (9, 10, 10)
     phase_s_bounds: tuple[tuple[float, float], ...] = ((0.1, 0.15), (0.15, 0.35), (0.1, 0.4))
     reach_m: tuple[float, float] = (0.08, 0.265)
-    hip_range_rad: tuple[float, float] = (
-        JOINT_LIMITS_RAD["hip"][0] + 0.05,
-        JOINT_LIMITS_RAD["hip"][1] - 0.05,
-    )
+    hip_range_rad: tuple[float, float] = (-2.15, 2.15)
     friction: float = 0.7
     max_pair_force_N: float = 150.0
     landing_height_m: tuple[float, float] = (0.17, 0.24)
     landing_pitch_rad: float = -math.pi
     landing_pitch_tolerance_rad: float = 0.05
-    max_landing_rate_radps: float = 10.0
+    max_landing_rate_radps: float = 8.0
     max_landing_speed_mps: float = 1.5
+    max_landing_vx_mps: float = 0.5
     clearance_m: float = 0.01
     smoothness_weight: float = 10.0
 

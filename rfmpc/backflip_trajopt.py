@@ -13,7 +13,7 @@ hind fx, fz) at every knot, and the three phase durations (:class:`rfmpc.backfli
   lift-off knot);
 - unilateral contact and friction, |f_x| <= mu f_z, 0 <= f_z <= the pair's limit;
 - kinematic reachability of every stance foot from its hip (distance, and the hip angle of the
-  leg's inverse kinematics within the joint range);
+  leg's inverse kinematics within the joint range), up to and including its lift-off knot;
 - no collision of the body box's corners with the ground and the stage (a smooth step of height
   ``stage_m`` 4 cm behind the front feet);
 - the start at rest with the front feet on the stage (:func:`rfmpc.backflip.initial_pose`), and the
@@ -94,15 +94,17 @@ def solve_backflip(spec: BackflipSpec | None = None, robot: RobotParams = PANTHE
             cost += h * ca.sumsqr(u / FORCE_SCALE_N)
             cost += spec.smoothness_weight * ca.sumsqr((U[:, k + 1] - u) / FORCE_SCALE_N)
         front_hip, hind_hip = hips(x)
-        for active, (fx, fz), foot, hip in (
-            (k < front_off, (u[0], u[1]), front_foot, front_hip),
-            (k < hind_off, (u[2], u[3]), hind_foot, hind_hip),
+        for off, (fx, fz), foot, hip in (
+            (front_off, (u[0], u[1]), front_foot, front_hip),
+            (hind_off, (u[2], u[3]), hind_foot, hind_hip),
         ):
-            if not active:
+            if k < off:
+                opti.subject_to(opti.bounded(0.0, fz, spec.max_pair_force_N))
+                opti.subject_to(opti.bounded(-spec.friction * fz, fx, spec.friction * fz))
+            else:
                 opti.subject_to(ca.vertcat(fx, fz) == 0)
+            if k > off:  # the foot has left the ground (it still stands on it at the lift-off knot)
                 continue
-            opti.subject_to(opti.bounded(0.0, fz, spec.max_pair_force_N))
-            opti.subject_to(opti.bounded(-spec.friction * fz, fx, spec.friction * fz))
             reach = ca.sumsqr(hip - ca.DM(foot))
             opti.subject_to(opti.bounded(spec.reach_m[0] ** 2, reach, spec.reach_m[1] ** 2))
             opti.subject_to(
@@ -123,6 +125,7 @@ def solve_backflip(spec: BackflipSpec | None = None, robot: RobotParams = PANTHE
     )
     opti.subject_to(opti.bounded(spec.landing_height_m[0], end[1], spec.landing_height_m[1]))
     opti.subject_to(opti.bounded(-spec.max_landing_speed_mps, end[4], 0.0))
+    opti.subject_to(opti.bounded(-spec.max_landing_vx_mps, end[3], spec.max_landing_vx_mps))
     opti.subject_to(opti.bounded(-spec.max_landing_rate_radps, end[5], spec.max_landing_rate_radps))
     opti.minimize(cost)
     _initial_guess(opti, X, U, T, spec, p0, theta0, robot)

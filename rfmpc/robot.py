@@ -190,8 +190,10 @@ ABAD_LINK_INERTIA_KGM2 = 1e-5
 """Principal moments of the small ABAD link [kg m^2] (assumption)."""
 FOOT_LINK_INERTIA_KGM2 = 1e-8
 """Principal moments of the foot link, a near point mass [kg m^2] (assumption)."""
-JOINT_LIMITS_RAD = {"abad": (-0.7, 0.7), "hip": (-2.2, 2.2), "knee": (-2.7, -0.2)}
-"""Joint ranges [rad] (assumptions: knees bend backward only)."""
+JOINT_LIMITS_RAD = {"abad": (-0.7, 0.7), "hip": (-2.2, 4.4), "knee": (-2.7, -0.2)}
+"""Joint ranges [rad] (assumptions: knees bend backward only; the thigh, outboard of the body,
+swings forward to 2.2 rad from straight down and backward over the back to 4.4 rad, the upside-down
+stance the backflip lands in)."""
 
 
 def leg_inertia(leg: int, robot: RobotParams = PANTHER, legs: LegMassModel | None = None) -> LegInertia:

@@ -26,7 +26,7 @@
     <child link="FL_thigh"/>
     <origin xyz="0 0.05 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.2" upper="2.2" effort="12" velocity="20"/>
+    <limit lower="-2.2" upper="4.4" effort="12" velocity="20"/>
   </joint>
   <joint name="FL_knee" type="revolute">
     <parent link="FL_thigh"/>
@@ -95,7 +95,7 @@
     <child link="FR_thigh"/>
     <origin xyz="0 -0.05 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.2" upper="2.2" effort="12" velocity="20"/>
+    <limit lower="-2.2" upper="4.4" effort="12" velocity="20"/>
   </joint>
   <joint name="FR_knee" type="revolute">
     <parent link="FR_thigh"/>
@@ -164,7 +164,7 @@
     <child link="HL_thigh"/>
     <origin xyz="0 0.05 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.2" upper="2.2" effort="12" velocity="20"/>
+    <limit lower="-2.2" upper="4.4" effort="12" velocity="20"/>
   </joint>
   <joint name="HL_knee" type="revolute">
     <parent link="HL_thigh"/>
@@ -233,7 +233,7 @@
     <child link="HR_thigh"/>
     <origin xyz="0 -0.05 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.2" upper="2.2" effort="12" velocity="20"/>
+    <limit lower="-2.2" upper="4.4" effort="12" velocity="20"/>
   </joint>
   <joint name="HR_knee" type="revolute">
     <parent link="HR_thigh"/>
