@@ -17,8 +17,9 @@ import math
 import numpy as np
 
 from envs.imu import ImuNoise, SimulatedImu
+from envs.pybullet_quiet import pybullet
 from envs.pybullet_sim import PyBulletPanther, SimulatedState
-from envs.world import World
+from envs.world import Stage, World
 from rfmpc.robot import PANTHER, ActuatorParams, RobotParams
 from rfmpc.srb import BodyState
 from rfmpc.stack import JointCommand, Measurement
@@ -60,6 +61,8 @@ class PyBulletBackend:
             from envs.platform import RockingPlatform
 
             self.platform = RockingPlatform(self.sim, self.world.rocking, self.world.ground_height_m)
+        if self.world.stage is not None:
+            self.sim.add_scenery(lambda: self._build_stage(self.world.stage))
         self.imu, self.imu_noise = bool(imu), imu_noise
         self._limit = (ActuatorParams() if actuators is None else actuators).max_torque_Nm
         self._imu: SimulatedImu | None = None
@@ -69,11 +72,26 @@ class PyBulletBackend:
         """The ground's friction coefficient from the next :meth:`reset` on (the world is rebuilt there)."""
         self.sim.ground_friction = float(friction)
 
-    def reset(self, rng: np.random.Generator, height_m: float) -> Measurement:
-        """Stand the robot at rest, its base ``height_m`` above the feet on the world's ground; a new
-        IMU (biases drawn from ``rng``). Returns the first measurement (t = 0)."""
+    def _build_stage(self, stage: Stage) -> None:
+        """The stage as a fixed box with the ground's friction."""
+        client = self.sim.client
+        half = [0.5 * stage.length_m, 0.5 * stage.width_m, 0.5 * stage.height_m]
+        shape = client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
+        centre = [stage.edge_x_m + half[0], 0.0, half[2]]
+        self.stage_id = client.createMultiBody(0, shape, -1, centre)
+        client.changeDynamics(self.stage_id, -1, lateralFriction=self.sim.ground_friction)
+
+    def reset(
+        self, rng: np.random.Generator, height_m: float, pose: tuple[BodyState, np.ndarray] | None = None
+    ) -> Measurement:
+        """Stand the robot at rest, its base ``height_m`` above the feet on the world's ground, or
+        at ``pose`` (the base state, whose velocities are ignored, and (12,) joint angles [rad]); a
+        new IMU (biases drawn from ``rng``). Returns the first measurement (t = 0)."""
         self._steps = 0
         self._state = self.sim.reset(height_m=height_m, ground_z_m=self.world.ground_height_m)
+        if pose is not None:
+            self.sim.show(*pose)
+            self._state = self.sim.measure(contacts=False)
         self._imu = SimulatedImu(rng, self.imu_noise) if self.imu else None
         return self._measurement(np.zeros(3))
 
@@ -129,6 +147,13 @@ class PyBulletBackend:
                 normal, friction_1, friction_2 = (np.asarray(contact[i]) for i in (7, 11, 13))
                 forces[leg] += contact[9] * normal + contact[10] * friction_1 + contact[12] * friction_2
         return forces
+
+    def links_touching(self) -> set[int]:
+        """The robot's links (PyBullet indices, -1 the base) touching the ground or the scenery
+        in the latest step, feet included."""
+        sim = self.sim
+        contacts = sim.client.getContactPoints(bodyA=sim.body_id)
+        return {contact[3] for contact in contacts if contact[2] != sim.body_id}
 
     def camera_image(self, target_world: np.ndarray) -> np.ndarray:
         """(240, 320, 3) uint8 frame of the scene (TinyRenderer)."""

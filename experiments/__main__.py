@@ -7,6 +7,7 @@ from collections.abc import Callable
 from types import ModuleType
 
 from experiments import (
+    backflip,
     backflip_plan,
     backflip_srb,
     bound,
@@ -19,6 +20,7 @@ from experiments import (
 
 PROG = "python -m experiments"
 MODULES: dict[str, ModuleType] = {
+    "backflip": backflip,
     "backflip-plan": backflip_plan,
     "backflip-srb": backflip_srb,
     "bound": bound,

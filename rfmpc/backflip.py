@@ -239,6 +239,35 @@ def cached_plan(stage_mm: int) -> BackflipPlan:
     return BackflipPlan.from_json(json.loads(path.read_text()))
 
 
+def interpolated_plan(stage_mm: float) -> BackflipPlan:
+    """The plan for a stage of ``stage_mm`` millimetres: the cached plan where there is one, else the
+    knot-wise linear blend of the two cached plans around it (their knots share the phase
+    structure; the blend satisfies the collocation only approximately, :func:`plan_residual`).
+
+    Raises:
+        ConfigError: ``stage_mm`` outside the cached range.
+    """
+    low, high = CACHED_STAGES_MM[0], CACHED_STAGES_MM[-1]
+    if not (math.isfinite(stage_mm) and low <= stage_mm <= high):
+        raise ConfigError(f"a backflip plan needs a stage in [{low}, {high}] mm, got {stage_mm!r}")
+    if float(stage_mm).is_integer() and int(stage_mm) in CACHED_STAGES_MM:
+        return cached_plan(int(stage_mm))
+    upper = next(mm for mm in CACHED_STAGES_MM if mm > stage_mm)
+    lower = CACHED_STAGES_MM[CACHED_STAGES_MM.index(upper) - 1]
+    a, b = cached_plan(lower), cached_plan(upper)
+    w = (stage_mm - lower) / (upper - lower)
+
+    def blend(x, y):
+        return (1.0 - w) * x + w * y
+
+    return BackflipPlan(
+        stage_mm / 1000.0, blend(a.t, b.t), blend(a.phase_end_s, b.phase_end_s), blend(a.states, b.states),
+        blend(a.forces, b.forces), blend(a.front_foot, b.front_foot), blend(a.hind_foot, b.hind_foot),
+        a.variables, a.constraints, 0.0, 0, f"blend of the {lower} and {upper} mm plans",
+        blend(a.cost, b.cost),
+    )  # fmt: skip
+
+
 def pair_torque(p_xz: np.ndarray, foot_xz: np.ndarray, force_xz: np.ndarray) -> np.ndarray:
     """Pitch torque (about +y) [N m] of pair forces (n, 2) at feet (2,) on CoMs (n, 2):
     tau_y = r_z f_x - r_x f_z with r = foot - CoM."""
@@ -319,10 +348,12 @@ class BackflipContacts:
 class BackflipReference:
     """The plan as a :class:`rfmpc.reference_sources.ReferenceSource`: states sampled at
     t + k T_pred (k = 0..N), each pair's force split over its two legs (zero where a leg is not in
-    the schedule's stance)."""
+    the schedule's stance) and scaled by :attr:`force_scale`."""
 
     def __init__(self, plan: BackflipPlan) -> None:
         self.plan = plan
+        self.force_scale = 1.0
+        """Factor on the plan's forces in the horizon reference (a policy's launch-force input)."""
 
     def horizon(
         self, t_s: float, contact: np.ndarray, dt_pred_s: float, state: BodyState, p_feet_world: np.ndarray
@@ -338,5 +369,5 @@ class BackflipReference:
         forces = np.zeros((n, 4, 3))
         forces[:, :2, 0], forces[:, :2, 2] = 0.5 * pair_forces[:-1, 0:1], 0.5 * pair_forces[:-1, 1:2]
         forces[:, 2:, 0], forces[:, 2:, 2] = 0.5 * pair_forces[:-1, 2:3], 0.5 * pair_forces[:-1, 3:4]
-        forces = np.where(contact[:, :, None], forces, 0.0)
+        forces = np.where(contact[:, :, None], self.force_scale * forces, 0.0)
         return HorizonReference(p, v, rotations, omega, forces, contact)

@@ -181,3 +181,15 @@ EXP_BACKFLIP = MPCConfig(
     q_terminal=_q((1e5, 2e5, 2.2e5), (1.5e3, 1e3, 150), (6e3, 10, 8e2), (100, 1, 10)),
 )  # fmt: skip
 """Table II "Exp. Backflip" (Figs. 16-17): no pitch weight in the stage cost."""
+
+EXP_BACKFLIP_PITCH = MPCConfig(
+    horizon=6, dt_pred_s=0.02, decay=0.8, rate_hz=200.0, r=(0.1, 0.12, 0.1),
+    q=_q((1e5, 1e5, 1.5e5), (1e3, 1e3, 150), (4e3, 4e3, 8e2), (60, 40, 10)),
+    q_terminal=_q((1e5, 2e5, 2.2e5), (1.5e3, 1e3, 150), (6e3, 4e3, 8e2), (100, 40, 10)),
+)  # fmt: skip
+"""Exp. Backflip with the pitch weighted like the roll: Q_Ry = 4e3 and Q_wy = 40 in the stage and
+terminal cost, the rest as Table II. The backflip preset's default on the jointed robot: with the
+paper's zeros the MPC leaves the pitch to the plan's forces, and the multibody robot (legs 9 % of
+its mass, the front legs folding over the back during the hind stance) strays from the plan by 0.35
+rad (median of the stance's largest error) and lands 12 of 20 trials on PyBullet at 80 mm, against
+0.10 rad and 20 of 20 with these weights (``python -m experiments backflip --gains ...``)."""

@@ -28,8 +28,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from rfmpc.backflip import CACHED_STAGES_MM, BackflipReference, interpolated_plan
+from rfmpc.backflip_control import BackflipController, landing_posture, start_posture
 from rfmpc.bound_reference import BoundingPlan
 from rfmpc.config import (
+    EXP_BACKFLIP_PITCH,
     EXP_POSE,
     EXP_TROT_RUN,
     EXP_TROT_WALK,
@@ -39,6 +42,7 @@ from rfmpc.config import (
     MPCConfig,
 )
 from rfmpc.contact import KneeMomentumObserver
+from rfmpc.eampc import EAMPC
 from rfmpc.errors import ConfigError, ShapeError
 from rfmpc.estimation import ComplementaryFilter, ImuReading
 from rfmpc.event_gait import EventBasedGait
@@ -167,6 +171,15 @@ class ContactDetection(StrEnum):
     """The time-based gait schedule alone."""
 
 
+class MPCVariant(StrEnum):
+    """How the MPC represents the orientation."""
+
+    RFMPC = "rfmpc"
+    """The rotation matrix, variation-based (the paper's RF-MPC)."""
+    EAMPC = "eampc"
+    """Z-Y-X Euler angles (the convex-MPC baseline, :class:`rfmpc.eampc.EAMPC`)."""
+
+
 @dataclass(frozen=True)
 class RampSpec:
     """A planar velocity command reached by a constant-acceleration ramp from rest (trot and other
@@ -227,7 +240,30 @@ class PoseSpec:
         return np.array([0.0, 0.0, self.ground_height_m + robot.nominal_height_m + self.height_offset_m])
 
 
-ReferenceSpec = RampSpec | BoundSpec | PoseSpec
+@dataclass(frozen=True)
+class FlipSpec:
+    """The controlled backflip (:mod:`rfmpc.backflip_control`): the plan for a stage of
+    ``plan_stage_mm`` [mm] (cached or blended, :func:`rfmpc.backflip.interpolated_plan`), started
+    ``start_s`` [s] after the reset (the robot holds its start posture until then), landing in
+    the upside-down posture whose feet are ``landing_height_m`` [m] from the hips."""
+
+    plan_stage_mm: float = 80.0
+    start_s: float = 0.5
+    landing_height_m: float = 0.2
+
+    def __post_init__(self) -> None:
+        _check_finite(self, ("plan_stage_mm", "start_s", "landing_height_m"))
+        low, high = CACHED_STAGES_MM[0], CACHED_STAGES_MM[-1]
+        if not low <= self.plan_stage_mm <= high:
+            raise ConfigError(
+                f"FlipSpec.plan_stage_mm must be in [{low}, {high}], got {self.plan_stage_mm!r}"
+            )
+        if not 0.0 <= self.start_s <= 10.0:
+            raise ConfigError(f"FlipSpec.start_s must be in [0, 10] s, got {self.start_s!r}")
+        landing_posture(height_m=self.landing_height_m)  # a height the legs cannot reach fails here
+
+
+ReferenceSpec = RampSpec | BoundSpec | PoseSpec | FlipSpec
 
 
 def _check_finite(spec, names: tuple[str, ...]) -> None:
@@ -283,7 +319,8 @@ class StackConfig:
         robot: body and leg geometry, mass and inertia of the MPC's model.
         mpc: the MPC problem (Table II column); its ``rate_hz`` is the MPC rate.
         gait: gait timing and phase offsets.
-        reference: what the MPC tracks (:class:`RampSpec`, :class:`BoundSpec` or :class:`PoseSpec`).
+        reference: what the MPC tracks (:class:`RampSpec`, :class:`BoundSpec`, :class:`PoseSpec`
+            or :class:`FlipSpec`).
         foothold_gain: k of eq. 50.
         swing_height_m: apex of the swing-foot arc [m].
         touchdown_depth_m: how far below the foothold the swing curve ends [m].
@@ -301,6 +338,7 @@ class StackConfig:
             bit-reproducible.
         damping_kd: joint damping of the safe command sent when a measurement or the computed
             torques are not finite [N m s/rad].
+        mpc_variant: RF-MPC (the rotation matrix) or the Euler-angle baseline.
     """
 
     robot: RobotParams = PANTHER
@@ -321,15 +359,18 @@ class StackConfig:
     servo_dt_s: float = 0.001
     qp_solver: str = "quadprog"
     damping_kd: float = 0.5
+    mpc_variant: MPCVariant = MPCVariant.RFMPC
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "state_source", _enum(StateSource, self.state_source, "state_source"))
+        object.__setattr__(self, "mpc_variant", _enum(MPCVariant, self.mpc_variant, "mpc_variant"))
         object.__setattr__(
             self, "contact_detection", _enum(ContactDetection, self.contact_detection, "contact_detection")
         )
-        if not isinstance(self.reference, RampSpec | PoseSpec):
+        if not isinstance(self.reference, RampSpec | PoseSpec | FlipSpec):
             raise ConfigError(
-                f"StackConfig.reference must be a RampSpec, BoundSpec or PoseSpec, got {self.reference!r}"
+                "StackConfig.reference must be a RampSpec, BoundSpec, PoseSpec or FlipSpec, "
+                f"got {self.reference!r}"
             )
         if not (math.isfinite(self.foothold_gain) and self.foothold_gain >= 0.0):
             raise ConfigError(f"StackConfig.foothold_gain must be >= 0, got {self.foothold_gain!r}")
@@ -358,7 +399,7 @@ BOUND_TIMING = GaitParams("bound", stance_s=0.1, swing_s=0.16, offsets=(0.0, 0.0
 RUNNING_TROT_MPC = replace(EXP_TROT_RUN, dt_pred_s=0.03)
 """Table II Exp. TrotRun with the authors' code's T_pred of 0.03 s: with Table II's 0.05 s the
 body leans nose-up by 0.2 rad (PyBullet and the SRB plant, measured)."""
-MOTIONS = ("pose", "balance", "walking_trot", "running_trot", "bound")
+MOTIONS = ("pose", "balance", "walking_trot", "running_trot", "bound", "backflip")
 GAIN_SETS = ("exp", "sim")
 
 _SRB_PLANT = {
@@ -379,8 +420,10 @@ def preset(motion: str, gains: str = "exp", **overrides) -> StackConfig:
     estimator and observer, leg-inertia feed-forward, the landing legs' footholds in the MPC and
     k = :data:`rfmpc.foothold.ROBOT_FOOTHOLD_GAIN` of eq. 50. ``"sim"``: the
     paper's single-rigid-body plant with the simulation gains. The bound uses the Sim. Bound gains
-    in both (the Exp. Bound gains as published fall in PyBullet); the running trot has only the
-    Exp. column. ``overrides`` are :class:`StackConfig` fields.
+    in both (the Exp. Bound gains as published fall in PyBullet); the running trot and the
+    backflip have only the Exp. column (the backflip: N = 6, T_pred 0.02 s, gamma 0.8, 200 Hz, with
+    the pitch weighted, :data:`rfmpc.config.EXP_BACKFLIP_PITCH`; the estimator trusts the
+    kinematics alone, since the front feet stand on the stage). ``overrides`` are :class:`StackConfig` fields.
 
     Raises:
         ConfigError: unknown motion or gain set, or an invalid override.
@@ -407,8 +450,11 @@ def preset(motion: str, gains: str = "exp", **overrides) -> StackConfig:
             "reference": RampSpec(),
             "foothold_gain": RUNNING_TROT_FOOTHOLD_GAIN,
         }
-    else:
+    elif motion == "bound":
         fields = {"mpc": SIM_BOUND, "gait": BOUND_TIMING, "reference": BoundSpec()}
+    else:
+        fields = {"mpc": EXP_BACKFLIP_PITCH, "gait": STAND, "reference": FlipSpec(),
+                  "estimator": EstimatorSettings(ground_height_m=None)}  # fmt: skip
     if not exp:
         fields = {**_SRB_PLANT, **fields}
     try:
@@ -488,18 +534,22 @@ class LocomotionStack:
         self._timing = (config.gait.stance_s, config.gait.swing_s)
         self._ramp, base = self._reference_source(t0)
         self._reference = BodyOffsetReference(base)
-        plan = self._gait
-        if config.contact_detection is ContactDetection.OBSERVER and not config.gait.always_stance:
-            obs = config.observer
-            observer = KneeMomentumObserver(config.leg_mass.knee_inertia(config.robot), obs.gain_per_s,
-                                            config.servo_dt_s)  # fmt: skip
-            plan = EventBasedGait(self._gait, observer, obs.threshold_Nm, obs.earliest_progress,
-                                  obs.late_timeout_s, obs.late_depth_m)  # fmt: skip
-        self.controller = LocomotionController(
-            RFMPC(config.mpc, config.robot, solver=config.qp_solver), plan, self._reference, config.robot,
-            config.foothold_gain, config.swing_height_m, config.actuators, config.swing_gains, self._legs,
-            config.touchdown_depth_m, config.footholds_in_mpc,
-        )  # fmt: skip
+        mpc = (RFMPC if config.mpc_variant is MPCVariant.RFMPC else EAMPC)(
+            config.mpc, config.robot, solver=config.qp_solver
+        )
+        if isinstance(config.reference, FlipSpec):
+            self.controller = self._flip_controller(mpc, measurement, t0)
+        else:
+            plan = self._gait
+            if config.contact_detection is ContactDetection.OBSERVER and not config.gait.always_stance:
+                obs = config.observer
+                plan = EventBasedGait(self._gait, self._observer(), obs.threshold_Nm, obs.earliest_progress,
+                                      obs.late_timeout_s, obs.late_depth_m)  # fmt: skip
+            self.controller = LocomotionController(
+                mpc, plan, self._reference, config.robot, config.foothold_gain, config.swing_height_m,
+                config.actuators, config.swing_gains, self._legs, config.touchdown_depth_m,
+                config.footholds_in_mpc,
+            )  # fmt: skip
         est = config.estimator
         self._estimator = ComplementaryFilter(
             config.robot, config.servo_dt_s, est.velocity_gain, est.position_gain, est.ground_height_m
@@ -511,10 +561,36 @@ class LocomotionStack:
             body = self.body
             self._estimator.reset(body.p_com_world, body.v_com_world, body.R_world_from_body, measurement.q)
 
+    def _observer(self) -> KneeMomentumObserver:
+        """A fresh knee momentum observer (eq. 52) of the configured legs."""
+        config = self.config
+        return KneeMomentumObserver(
+            config.leg_mass.knee_inertia(config.robot), config.observer.gain_per_s, config.servo_dt_s
+        )
+
+    def _flip_controller(self, mpc, measurement: Measurement | None, t0: float) -> BackflipController:
+        """The backflip's controller: it holds the measured joint angles (the plan's start posture
+        without a measurement) until ``FlipSpec.start_s``."""
+        config, spec = self.config, self.config.reference
+        plan = self._reference.base.plan
+        hold_q = start_posture(plan, robot=config.robot)[1] if measurement is None else measurement.q
+        observer = self._observer() if config.contact_detection is ContactDetection.OBSERVER else None
+        return BackflipController(
+            plan, mpc, hold_q, t0 + spec.start_s, self._reference,
+            landing_posture(config.robot, spec.landing_height_m), leg_inertia=self._legs,
+            actuators=config.actuators, robot=config.robot, observer=observer,
+            observer_threshold_Nm=config.observer.threshold_Nm,
+        )  # fmt: skip
+
     def _initial_state(self, m: Measurement) -> BodyState:
-        """At rest, oriented as the IMU says, the CoM above the mean foot at the kinematics' height."""
+        """At rest, oriented as the IMU says, the CoM above the mean foot at the kinematics' height
+        (for the backflip: placed by the hind feet, which stand on the ground where the plan has
+        them)."""
         rotation = rotation_from_quaternion(m.imu_quaternion_wxyz)
         feet = feet_position_body(m.q, self.config.robot) @ rotation.T
+        if isinstance(self.config.reference, FlipSpec):
+            hind = np.array([self._reference.base.plan.hind_foot[0], 0.0, self.config.robot.foot_radius_m])
+            return BodyState(hind - feet[2:].mean(axis=0), np.zeros(3), rotation, np.zeros(3))
         ground = self.config.estimator.ground_height_m
         if ground is None:
             reference = self.config.reference
@@ -525,6 +601,8 @@ class LocomotionStack:
     def _reference_source(self, t0: float):
         """(velocity ramp or None, the reference source) of ``config.reference``."""
         config, spec = self.config, self.config.reference
+        if isinstance(spec, FlipSpec):
+            return None, BackflipReference(interpolated_plan(spec.plan_stage_mm))
         if isinstance(spec, BoundSpec):
             timing = config.gait
             plan = BoundingPlan.from_timing(timing.stance_s, timing.swing_s, config.robot)
