@@ -13,9 +13,10 @@ of one trial:
   two stance phases: below 0.1 the body passed the Euler-singular (upright) pose;
 - ``max_eR_stance_rad``, ``max_ep_stance_m``: the largest orientation error |log(R_d^T R)| and CoM
   position error against the plan in the stance phases;
-- ``logR_y_monotonic``, ``pitch_monotonic``: whether log(R)^vee_y and the Euler pitch theta only
+- ``logR_y_monotonic``, ``pitch_monotonic``: whether log(R)^vee_y (unwrapped) and the Euler pitch theta only
   decrease from the start to the planned touchdown (the paper's Fig. 17 (c): log(R)^vee_y does, theta
   turns back at the singular pose);
+- ``peak_landing_force_N``: the largest sum of the feet's normal forces after the touchdown;
 - ``peak_knee_torque_Nm``, ``peak_torque_Nm``, ``peak_joint_speed_radps``, ``torque_saturation``
   (the fraction of steps with a joint at its torque limit), ``max_joint_excess_rad``;
 - ``qp_failures``, ``mean_mpc_solve_ms``.
@@ -52,6 +53,12 @@ def kappa_inverse(rotations: np.ndarray) -> np.ndarray:
     )
 
 
+def unwrapped_log_y(rotations: np.ndarray) -> np.ndarray:
+    """(K,) log(R)^vee_y of rotations (K, 3, 3) along a motion, unwrapped past +-pi (a flip about y
+    reaches -pi, where the log map jumps to +pi)."""
+    return np.unwrap(so3.log_many(rotations)[:, 1])
+
+
 def monotonic_decreasing(values: np.ndarray) -> bool:
     """True if ``values`` never rise more than :data:`MONOTONIC_SLACK_RAD` above their running minimum."""
     return bool(np.all(values - np.minimum.accumulate(values) <= MONOTONIC_SLACK_RAD))
@@ -60,17 +67,19 @@ def monotonic_decreasing(values: np.ndarray) -> bool:
 class FlipLog:
     """Per servo step of one flip: time [s] on the plan's clock (0 at the flip's start), the true
     CoM position [m] and R_world_from_body, joint angles [rad], rates [rad/s] and applied torques
-    [N m] (12,), feet touching (4,), another link touching; and per MPC tick its result."""
+    [N m] (12,), feet touching (4,) and their normal forces [N], another link touching; and per MPC
+    tick its result."""
 
     def __init__(self, foot_links: list[int]) -> None:
         self.foot_links = set(foot_links)
         self._feet_order = list(foot_links)
         self.t, self.p, self.R, self.q, self.dq, self.tau = [], [], [], [], [], []
-        self.feet_down, self.body_contact = [], []
+        self.feet_down, self.foot_forces, self.body_contact = [], [], []
         self.mpc: list[MPCResult] = []
 
-    def record(self, t_s: float, truth: BodyState, q, dq, tau, touching: set[int]) -> None:
-        """One servo step (``touching``: the robot's links in contact with ground or scenery)."""
+    def record(self, t_s: float, truth: BodyState, q, dq, tau, touching: set[int], foot_forces) -> None:
+        """One servo step (``touching``: the robot's links in contact with ground or scenery;
+        ``foot_forces``: (4,) normal forces on the feet [N])."""
         self.t.append(t_s)
         self.p.append(truth.p_com_world)
         self.R.append(truth.R_world_from_body)
@@ -78,6 +87,7 @@ class FlipLog:
         self.dq.append(dq)
         self.tau.append(tau)
         self.feet_down.append([link in touching for link in self._feet_order])
+        self.foot_forces.append(foot_forces)
         self.body_contact.append(bool(touching - self.foot_links))
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -85,7 +95,7 @@ class FlipLog:
         return {
             "t": np.array(self.t), "p": np.array(self.p), "R": np.array(self.R), "q": np.array(self.q),
             "dq": np.array(self.dq), "tau": np.array(self.tau), "feet_down": np.array(self.feet_down),
-            "body_contact": np.array(self.body_contact),
+            "foot_forces": np.array(self.foot_forces), "body_contact": np.array(self.body_contact),
         }  # fmt: skip
 
 
@@ -113,13 +123,14 @@ def flip_outcome(log: FlipLog, plan: BackflipPlan, torque_limit_Nm: float) -> di
     excess = np.maximum(_LOW - a["q"], a["q"] - _HIGH).max(initial=0.0)
     excess = max(float(excess), 0.0)
     body_contact = bool(a["body_contact"][t >= 0.0].any())
+    landing_forces = a["foot_forces"][t >= touchdown_s].sum(axis=1) if math.isfinite(touchdown_s) else []
     landed = (
         math.isfinite(settle_error)
         and settle_error < LANDING_ATTITUDE_TOLERANCE_RAD
         and not body_contact
         and excess <= JOINT_LIMIT_SLACK_RAD
     )
-    log_y = so3.log_many(a["R"][flip])[:, 1]
+    log_y = unwrapped_log_y(a["R"][flip])
     pitch = np.array([euler_zyx_from_rotation(r)[1] for r in a["R"][flip]])
     tau = np.abs(a["tau"][t >= 0.0])
     solve_ms = [1e3 * result.total_time_s for result in log.mpc]
@@ -128,6 +139,7 @@ def flip_outcome(log: FlipLog, plan: BackflipPlan, torque_limit_Nm: float) -> di
         "touchdown_s": touchdown_s,
         "landing_attitude_error_rad": settle_error,
         "body_contact": body_contact,
+        "peak_landing_force_N": float(max(landing_forces, default=0.0)),
         "max_joint_excess_rad": excess,
         "min_kappa_inv": float(kappa_inverse(a["R"][stance]).min()),
         "max_eR_stance_rad": float(max(e_r)),

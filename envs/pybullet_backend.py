@@ -148,12 +148,20 @@ class PyBulletBackend:
                 forces[leg] += contact[9] * normal + contact[10] * friction_1 + contact[12] * friction_2
         return forces
 
-    def links_touching(self) -> set[int]:
-        """The robot's links (PyBullet indices, -1 the base) touching the ground or the scenery
-        in the latest step, feet included."""
+    def contacts(self) -> tuple[set[int], np.ndarray]:
+        """The robot's links (PyBullet indices, -1 the base) touching the ground or the scenery in
+        the latest step, feet included, and the (4,) normal forces on the feet FL, FR, HL, HR [N]."""
         sim = self.sim
-        contacts = sim.client.getContactPoints(bodyA=sim.body_id)
-        return {contact[3] for contact in contacts if contact[2] != sim.body_id}
+        touching, normal = set(), np.zeros(4)
+        legs = {link: leg for leg, link in enumerate(sim.foot_ids)}
+        for contact in sim.client.getContactPoints(bodyA=sim.body_id):
+            if contact[2] == sim.body_id:
+                continue
+            touching.add(contact[3])
+            leg = legs.get(contact[3])
+            if leg is not None:
+                normal[leg] += contact[9]
+        return touching, normal
 
     def camera_image(self, target_world: np.ndarray) -> np.ndarray:
         """(240, 320, 3) uint8 frame of the scene (TinyRenderer)."""

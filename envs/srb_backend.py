@@ -44,9 +44,18 @@ class SRBBackend:
         """The ground's Coulomb coefficient from the next :meth:`reset` on."""
         self.friction = float(friction)
 
-    def reset(self, rng: np.random.Generator, height_m: float) -> Measurement:
-        """The body at rest ``height_m`` above the feet, under the shoulders on the world's ground
-        (``rng`` is unused: the plant has no sensor noise)."""
+    def reset(
+        self, rng: np.random.Generator, height_m: float, pose: tuple[BodyState, np.ndarray] | None = None
+    ) -> Measurement:
+        """The body at rest ``height_m`` above the feet, under the shoulders on the world's ground,
+        or at ``pose``: a body state and the (4, 3) foot contact points [m] in {S}, kept where
+        given (feet on the backflip's stage) (``rng`` is unused: the plant has no sensor noise)."""
+        if pose is not None:
+            body, feet = pose
+            self.sim = SRBSimulator(self.robot, body, np.array(feet, dtype=float), self.physics_dt_s,
+                                    friction=self.friction, project_feet=False)  # fmt: skip
+            self._q = self.joint_angles()
+            return self.measure(self._q)
         ground = self.world.ground_height_m
         body = BodyState(np.array([0.0, 0.0, ground + height_m]), np.zeros(3), np.eye(3), np.zeros(3))
         motion = None

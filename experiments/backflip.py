@@ -31,11 +31,10 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from envs.backflip_outcome import FlipLog, flip_outcome, kappa_inverse
+from envs.backflip_outcome import FlipLog, flip_outcome, kappa_inverse, unwrapped_log_y
 from envs.backflip_scene import PoseError, stage_world, start_pose
 from envs.pybullet_backend import PyBulletBackend
 from experiments import report
-from rfmpc import so3
 from rfmpc.backflip import CACHED_STAGES_MM, PHASES, BackflipPlan, interpolated_plan
 from rfmpc.cli_args import finite_float, int_at_least, seed_int
 from rfmpc.config import EXP_BACKFLIP, EXP_BACKFLIP_PITCH
@@ -55,10 +54,15 @@ AFTER_TOUCHDOWN_S = 0.8
 VIDEO_FPS = 30
 PHASE_COLOURS = ("0.75", "0.9")
 MAX_TRIALS = 100
+PLOT_FROM_S = -0.1
+"""The plots start this long before the flip [s] (the hold before it is still)."""
 
 
 def flip_config(
-    plan_stage_mm: float, controller: str, state_source: str, gains: str = "pitch"
+    plan_stage_mm: float = 80.0,
+    controller: str = "rfmpc",
+    state_source: str = "estimator",
+    gains: str = "pitch",
 ) -> StackConfig:
     """The stack of one trial: the backflip preset on the jointed robot, with the MPC gains
     ``gains`` (a key of :data:`GAINS`)."""
@@ -101,7 +105,7 @@ def run_trial(
             measurement = backend.step(command)
             truth = backend.truth
             log.record(
-                measurement.t_s - start, truth, measurement.q, measurement.dq, tau, backend.links_touching()
+                measurement.t_s - start, truth, measurement.q, measurement.dq, tau, *backend.contacts()
             )
             if not truth.is_finite():
                 break
@@ -126,7 +130,7 @@ def _mean_std(values: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 def _signals(log: FlipLog) -> dict[str, np.ndarray]:
     """The Fig. 17 signals of one trial, every 5 ms."""
     a = log.arrays()
-    keep = slice(None, None, 5)
+    keep = slice(np.searchsorted(a["t"], PLOT_FROM_S), None, 5)
     rotations = a["R"][keep]
     return {
         "t": a["t"][keep],
@@ -134,7 +138,7 @@ def _signals(log: FlipLog) -> dict[str, np.ndarray]:
         "knee_FL": a["tau"][keep, 2],
         "knee_HL": a["tau"][keep, 8],
         "pitch": np.array([euler_zyx_from_rotation(r)[1] for r in rotations]),
-        "log_y": so3.log_many(rotations)[:, 1],
+        "log_y": unwrapped_log_y(rotations),
         "kappa_inv": kappa_inverse(rotations),
     }
 

@@ -124,8 +124,64 @@ class GaitTimingAction:
         stack.set_inputs(StackInputs(stance_s=stance, swing_s=swing, phase_shift=shift), t_s)
 
 
+FLIP_STAGE_MM = (50.0, 80.0, 150.0)
+"""The backflip plan's stage height at -1, 0 and +1 [mm] (linear in between)."""
+FLIP_FORCE_RANGE = 0.15
+"""Factor on the backflip plan's forces at +-1: 1 +- 0.15."""
+LANDING_HEIGHT_M = (0.17, 0.2, 0.21)
+"""The landing posture's foot-to-hip height at -1, 0 and +1 [m] (linear in between; the folded
+front legs reach at most 0.211 m)."""
+
+
+def _piecewise(values: tuple[float, float, float], a: float) -> float:
+    """The value at ``a`` in [-1, 1] on the line through (-1, low), (0, mid), (1, high)."""
+    low, mid, high = values
+    return mid + a * ((high - mid) if a > 0.0 else (mid - low))
+
+
+@dataclass(frozen=True)
+class FlipAction:
+    """4 entries: the backflip's reference (``Panther/Backflip-v0``).
+
+    ========  ==========================================================  ================
+    index     meaning                                                     range at -1 / +1
+    ========  ==========================================================  ================
+    0         stage height of the plan tracked (cached plans blended),    50 / 150 mm
+              taken until the flip starts (0.5 s in), then frozen         (0: 80 mm)
+    1         factor on the plan's forces in the MPC reference            0.85 / 1.15
+    2         body pitch offset of the MPC reference                      -0.15 / +0.15 rad
+    3         landing posture: foot-to-hip height                         0.17 / 0.21 m
+                                                                          (0: 0.2 m)
+    ========  ==========================================================  ================
+
+    The zero action is the nominal reference for the 80 mm stage. Entries 1 and 2 act in the stance
+    phases (the MPC runs only there), entry 3 until the touchdown.
+    """
+
+    name: str = "flip_reference"
+    size: int = 4
+    ranges: tuple[tuple[str, str], ...] = (
+        ("0", "stage height of the plan, taken until the flip starts: 50 mm at -1, 80 mm at 0, 150 mm at +1"),
+        ("1", "factor on the plan's forces in the MPC reference: 1 +- 0.15"),
+        ("2", "body pitch offset of the MPC reference: +-0.15 rad"),
+        ("3", "landing posture's foot-to-hip height: 0.17 m at -1, 0.2 m at 0, 0.21 m at +1"),
+    )
+
+    def apply(self, stack: LocomotionStack, action: np.ndarray, t_s: float) -> None:
+        """See the class docstring."""
+        stack.set_inputs(
+            StackInputs(
+                pitch_offset_rad=PITCH_RANGE_RAD * float(action[2]),
+                flip_plan_stage_mm=_piecewise(FLIP_STAGE_MM, float(action[0])),
+                flip_force_scale=1.0 + FLIP_FORCE_RANGE * float(action[1]),
+                landing_height_m=_piecewise(LANDING_HEIGHT_M, float(action[3])),
+            ),
+            t_s,
+        )
+
+
 ACTIONS: dict[str, ActionParameterization] = {
-    action.name: action for action in (GaitFootholdBodyAction(), GaitTimingAction())
+    action.name: action for action in (GaitFootholdBodyAction(), GaitTimingAction(), FlipAction())
 }
 """Every action parameterisation, by name."""
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -224,8 +225,10 @@ def plan_path(stage_mm: int) -> Path:
     return PLANS_DIR / f"backflip_stage_{int(stage_mm)}mm.json"
 
 
+@lru_cache(maxsize=len(CACHED_STAGES_MM))
 def cached_plan(stage_mm: int) -> BackflipPlan:
-    """The package's plan for a stage of ``stage_mm`` mm (one of :data:`CACHED_STAGES_MM`).
+    """The package's plan for a stage of ``stage_mm`` mm (one of :data:`CACHED_STAGES_MM`), read once
+    (the same object on every call, its arrays read-only).
 
     Raises:
         ConfigError: no plan is cached for that height.
@@ -236,7 +239,10 @@ def cached_plan(stage_mm: int) -> BackflipPlan:
             f"no cached backflip plan for a {stage_mm} mm stage (cached: {CACHED_STAGES_MM} mm); "
             "solve one with rfmpc.backflip_trajopt.solve_backflip (needs CasADi)"
         )
-    return BackflipPlan.from_json(json.loads(path.read_text()))
+    plan = BackflipPlan.from_json(json.loads(path.read_text()))
+    for array in (plan.t, plan.phase_end_s, plan.states, plan.forces, plan.front_foot, plan.hind_foot):
+        array.flags.writeable = False
+    return plan
 
 
 def interpolated_plan(stage_mm: float) -> BackflipPlan:

@@ -195,9 +195,7 @@ class BackflipController:
         robot: RobotParams = PANTHER, observer: KneeMomentumObserver | None = None,
         observer_threshold_Nm: float = 0.3,
     ) -> None:  # fmt: skip
-        self.plan, self.mpc, self.robot = plan, mpc, robot
-        self.contacts = BackflipContacts(plan)
-        self.reference = BackflipReference(plan) if reference is None else reference
+        self.mpc, self.robot = mpc, robot
         self.hold_q = np.asarray(hold_q, dtype=float).copy()
         self.start_s = float(start_s)
         self.landing_q = landing_posture(robot) if landing_q is None else np.asarray(landing_q, float).copy()
@@ -206,8 +204,7 @@ class BackflipController:
         self._landing_kd = np.asarray(self.gains.landing_kd, dtype=float)
         self.leg_inertia = leg_inertia
         self.limit = (ActuatorParams() if actuators is None else actuators).max_torque_Nm
-        self.liftoff_s = self.start_s + np.array([*[plan.phase_end_s[0]] * 2, *[plan.phase_end_s[1]] * 2])
-        self.touchdown_s = self.start_s + float(plan.phase_end_s[2])
+        self.replan(plan, BackflipReference(plan) if reference is None else reference)
         self.observer, self.observer_threshold_Nm = observer, float(observer_threshold_Nm)
         self.events = FlipEvents(np.full(4, np.nan), np.full(4, np.nan))
         """What the observer saw: per leg the confirmed lift-off and the touchdown [s] (NaN: not
@@ -220,6 +217,14 @@ class BackflipController:
         self._was_stance = np.ones(4, dtype=bool)
         self._last_torques: np.ndarray | None = None
         self._hold_state: BodyState | None = None
+
+    def replan(self, plan: BackflipPlan, reference) -> None:
+        """Track ``plan`` with ``reference`` (its reference source, on plan time) from now on: for a
+        change before the flip starts."""
+        self.plan, self.reference = plan, reference
+        self.contacts = BackflipContacts(plan)
+        self.liftoff_s = self.start_s + np.array([*[plan.phase_end_s[0]] * 2, *[plan.phase_end_s[1]] * 2])
+        self.touchdown_s = self.start_s + float(plan.phase_end_s[2])
 
     def in_stance(self, t_s) -> np.ndarray:
         """(4,) bool (or (n, 4) for n times): legs the controller has in stance at ``t_s`` (all

@@ -476,6 +476,10 @@ class StackInputs:
             command (velocity references only).
         height_offset_m: body-reference height offset [m].
         pitch_offset_rad: body-reference pitch offset about the body y-axis [rad].
+        flip_plan_stage_mm: the backflip's plan by stage height [mm] (taken only before the flip
+            starts); None keeps the current one.
+        flip_force_scale: factor on the backflip plan's forces in the MPC reference.
+        landing_height_m: the backflip's landing posture, foot to hip [m]; None keeps it.
     """
 
     stance_s: float | None = None
@@ -485,6 +489,9 @@ class StackInputs:
     command_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     height_offset_m: float = 0.0
     pitch_offset_rad: float = 0.0
+    flip_plan_stage_mm: float | None = None
+    flip_force_scale: float = 1.0
+    landing_height_m: float | None = None
 
 
 # --- the stack -----------------------------------------------------------------------------------
@@ -672,11 +679,17 @@ class LocomotionStack:
 
         Gait timing and phase shifts wait for the end of the gait's start-up stance (every leg
         lifted off once): before that the waiting legs have no phase a retiming could keep; always-
-        stance gaits ignore them. A command offset on a pose reference is ignored.
+        stance gaits ignore them. A command offset on a pose reference is ignored. The backflip
+        takes only the body offsets and the flip's fields (a plan change only before it starts).
 
         Raises:
             ConfigError: a duration that is not positive and finite.
         """
+        self._reference.height_m = float(inputs.height_offset_m)
+        self._reference.pitch_rad = float(inputs.pitch_offset_rad)
+        if isinstance(self.controller, BackflipController):
+            self._set_flip_inputs(inputs, t_s)
+            return
         base = self.config.gait
         if not base.always_stance and t_s >= self._gait.startup_end_s:
             timing = (
@@ -701,8 +714,19 @@ class LocomotionStack:
             self._ramp.command = PlanarCommand(
                 spec.vx_mps + dvx, spec.vy_mps + dvy, spec.yaw_rate_radps + dyaw
             )
-        self._reference.height_m = float(inputs.height_offset_m)
-        self._reference.pitch_rad = float(inputs.pitch_offset_rad)
+
+    def _set_flip_inputs(self, inputs: StackInputs, t_s: float) -> None:
+        """The backflip's inputs: another plan before the flip starts, the force scale, the
+        landing posture."""
+        flip = self.controller
+        stage = inputs.flip_plan_stage_mm
+        if stage is not None and t_s < flip.start_s and abs(stage - 1e3 * flip.plan.stage_m) > 1e-6:
+            plan = interpolated_plan(float(stage))
+            self._reference.base = BackflipReference(plan)
+            flip.replan(plan, self._reference)
+        self._reference.base.force_scale = float(inputs.flip_force_scale)
+        if inputs.landing_height_m is not None:
+            flip.landing_q = landing_posture(self.config.robot, float(inputs.landing_height_m))
 
     # --- what callers read -------------------------------------------------------------------------
     @property
