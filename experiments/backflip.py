@@ -183,12 +183,12 @@ def plot(
     return report.save(fig, out / "backflip.png")
 
 
-def write_video(frames: list, path: Path) -> Path:
-    """The frames as an MP4 at :data:`VIDEO_FPS`."""
+def write_video(frames: list, path: Path, fps: int = VIDEO_FPS) -> Path:
+    """The frames (height, width, 3) uint8 as an MP4 at ``fps``."""
     import imageio_ffmpeg
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    writer = imageio_ffmpeg.write_frames(str(path), (frames[0].shape[1], frames[0].shape[0]), fps=VIDEO_FPS)
+    writer = imageio_ffmpeg.write_frames(str(path), (frames[0].shape[1], frames[0].shape[0]), fps=fps)
     writer.send(None)
     for frame in frames:
         writer.send(np.ascontiguousarray(frame))

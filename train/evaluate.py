@@ -6,6 +6,9 @@
         [--command C1 C2 C3] [--push-N F --push-at T [--push-duration D]] [--friction MU]
         [--mass-scale X] [--backend pybullet|srb] [--video]
         [--state-source ground_truth|estimator] [--contact-detection schedule|observer]
+    python -m train.evaluate --env Panther/Backflip-v0 --policy baseline --seed 0 --out DIR
+        [--stage-mm H] [--friction MU] [--mass-scale X] [--backend pybullet|srb] [--video]
+        [--state-source ground_truth|estimator]
 
 ``--policy baseline`` applies the zero action every step, which is exactly the pure RF-MPC baseline;
 ``--policy PATH`` loads a stable-baselines3 PPO zip (:func:`train.policy_io.load_policy`: a policy
@@ -26,6 +29,11 @@ exit status 2 before anything is written.
 All metrics use the true body state (the simulator's), whatever the controller runs on (on
 PyBullet, by default, the state estimator), sampled at every MPC tick (250 Hz on PyBullet, 100 Hz
 on the SRB plant).
+
+``Panther/Backflip-v0`` runs one flip (its episode ends itself; ``--seconds`` is not needed) and
+writes ``metrics.json`` (the flip's outcome, :mod:`envs.backflip_outcome`, the return and its terms)
+and, on PyBullet, ``backflip.png`` (the plots of paper Fig. 17) and ``trace.npz`` (the per-step log);
+see :mod:`train.evaluate_flip`.
 """
 
 from __future__ import annotations
@@ -62,6 +70,12 @@ REQUIRED_KEYS = (
     "reward_terms",
 )
 POSE_TASKS = ("pose", "balance")
+FLIP_ID = "Panther/Backflip-v0"
+FLIP_FOREIGN_OPTIONS = {
+    "--command": "command", "--push-N": "push_n", "--push-at": "push_at", "--push-duration": "push_duration",
+    "--contact-detection": "contact_detection",
+}  # fmt: skip
+"""Options of the velocity and pose tasks that the backflip has no use for."""
 
 
 # --- command line ---------------------------------------------------------------------------------
@@ -70,7 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.split("\n\n")[0])
     p.add_argument("--env", required=True, help="a registered Panther/* Gymnasium id")
     p.add_argument("--policy", default="baseline", help="'baseline' (zero action) or a PPO .zip path")
-    p.add_argument("--seconds", type=positive_float, required=True, help="simulated seconds to run")
+    p.add_argument(
+        "--seconds", type=positive_float, default=None,
+        help="simulated seconds to run (required but for Panther/Backflip-v0, whose episode is one flip)",
+    )  # fmt: skip
     p.add_argument("--seed", type=seed_int, default=0, help="seed of env.reset (>= 0)")
     p.add_argument("--out", type=Path, required=True, help="output directory (created)")
     p.add_argument(
@@ -85,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--friction", type=positive_float, default=None, help="ground friction coefficient")
     p.add_argument(
         "--mass-scale", type=positive_float, default=None, help="factor on the plant's mass/inertia"
+    )
+    p.add_argument(
+        "--stage-mm", type=positive_float, default=None, help="Panther/Backflip-v0: the stage [mm]"
     )
     p.add_argument("--backend", choices=("pybullet", "srb"), default="pybullet")
     p.add_argument("--video", action="store_true", help="also write video.mp4 (rgb_array frames)")
@@ -108,6 +128,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         parser.error(f"--env must be a registered Panther id {panther_ids}, got {args.env!r}")
     if args.out.exists() and not args.out.is_dir():
         parser.error(f"--out must be a folder, but {str(args.out)!r} is a file")
+    args.parser = parser
+    if args.env == FLIP_ID:
+        given = [flag for flag, name in FLIP_FOREIGN_OPTIONS.items() if getattr(args, name) is not None]
+        if given:
+            parser.error(f"{FLIP_ID} takes no {', '.join(given)}")
+        args.push = None
+        return args
+    if args.seconds is None:
+        parser.error(f"--seconds is required for {args.env}")
+    if args.stage_mm is not None:
+        parser.error(f"--stage-mm applies only to {FLIP_ID}")
     if args.push_n is None:
         if args.push_at is not None or args.push_duration is not None:
             parser.error("--push-at and --push-duration need --push-N")
@@ -121,7 +152,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             )
         duration = DEFAULT_PUSH_DURATION_S if args.push_duration is None else args.push_duration
         args.push = Push(force_world=(0.0, args.push_n, 0.0), start_s=args.push_at, duration_s=duration)
-    args.parser = parser
     return args
 
 
@@ -472,6 +502,10 @@ def _summary(metrics: dict, task: str) -> str:
 def evaluate(argv: list[str] | None = None) -> dict:
     """Run the evaluation of the command line ``argv``; returns the metrics written to metrics.json."""
     args = parse_args(argv)
+    if args.env == FLIP_ID:
+        from train.evaluate_flip import evaluate_flip
+
+        return evaluate_flip(args)
     try:
         env = make_env(args)
     except ValueError as error:  # the environment's own checks (command limits, mass scale, ...)

@@ -71,7 +71,7 @@ def test_check_env_passes_with_the_gait_timing_action(backend):
 
 
 def test_an_unknown_or_malformed_parameterisation_is_refused():
-    assert set(ACTIONS) == {"gait_footholds_body", "gait_timing"}
+    assert set(ACTIONS) == {"gait_footholds_body", "gait_timing", "flip_reference"}
     assert isinstance(action_parameterization("gait_timing"), GaitTimingAction)
     custom = GaitFootholdBodyAction()
     assert action_parameterization(custom) is custom

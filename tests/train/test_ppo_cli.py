@@ -44,7 +44,7 @@ def run(tmp_path_factory):
         (["--timesteps", "1e3"], "--timesteps: must be an integer >= 1, got '1e3'"),
         (["--timesteps", "63"], "less than one PPO rollout of 64 steps (--n-steps 64 x --n-envs 1)"),
         (["--timesteps", "100", "--n-steps", "1024"], "lower --n-steps or raise --timesteps"),
-        (["--env", "Unknown/Env-v0"], "--env must be one of Panther/Balance-v0"),
+        (["--env", "Unknown/Env-v0"], "--env must be one of Panther/Backflip-v0, Panther/Balance-v0"),
         (["--backend", "mujoco"], "--backend: invalid choice"),
         (["--seed", "-3"], "--seed: must be an integer in [0, 4294967295], got -3"),
         (["--seed", str(2**32)], "--seed: must be an integer in [0, 4294967295]"),
@@ -175,7 +175,8 @@ def test_command_line_process_exits_2_with_one_line(tmp_path):
     )
     assert result.returncode == 2, result.stderr
     assert result.stderr.splitlines() == [
-        f"{PROG}: error: --env must be one of Panther/Balance-v0, Panther/Bound-v0, Panther/Pose-v0, "
+        f"{PROG}: error: --env must be one of Panther/Backflip-v0, Panther/Balance-v0, Panther/Bound-v0, "
+        "Panther/Pose-v0, "
         "Panther/Trot-v0, got 'Unknown/Env-v0'"
     ]
     assert result.stdout == "" and not out.exists()
