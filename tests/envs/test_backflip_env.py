@@ -73,8 +73,11 @@ def test_careless_input_is_refused_at_the_edge():
         gymnasium.make("Panther/Backflip-v0", reward_weights={"speed": 1.0})
     env = gymnasium.make("Panther/Backflip-v0", backend="srb").unwrapped
     try:
-        for options, message in (({"stage": 80}, "unknown reset options"), ({"mass_scale": 9}, "mass_scale"),
-                                 ({"friction": -1}, "friction"), ([1, 2], "options must be a dict")):  # fmt: skip
+        bad_options = (
+            ({"stage": 80}, "unknown reset options"), ({"mass_scale": 9}, "mass_scale"),
+            ({"friction": -1}, "friction"), ([1, 2], "options must be a dict"),
+        )  # fmt: skip
+        for options, message in bad_options:
             with pytest.raises(ValueError, match=message):
                 env.reset(seed=0, options=options)
         env.reset(seed=0)

@@ -32,7 +32,7 @@ def test_the_landing_posture_puts_every_foot_the_height_beyond_its_hip(height):
 def test_an_unreachable_landing_height_is_refused():
     with pytest.raises(ConfigError, match="no knee reaches"):
         landing_posture(PANTHER, 0.25)
-    with pytest.raises(ConfigError, match="landing_height_m|no knee"):
+    with pytest.raises(ConfigError, match="no knee reaches"):
         FlipSpec(landing_height_m=0.3)
 
 
