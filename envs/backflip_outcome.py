@@ -4,6 +4,7 @@
 torques, which links touch the ground or the stage); :func:`flip_outcome` turns it into the measures
 of one trial:
 
+- ``diverged``: the simulation's state stopped being finite (the measures cover the run up to then);
 - ``landed``: on its feet, upside down as planned: 0.5 s after the touchdown (the first foot
   contact after all four feet have left the ground) the body attitude is within 0.3 rad of the plan's landing
   attitude, no link other than a foot touched the ground or the stage in the whole trial, and no
@@ -99,9 +100,17 @@ class FlipLog:
         }  # fmt: skip
 
 
+def _largest(values: np.ndarray) -> float:
+    """The largest entry, NaN for none."""
+    return float(values.max()) if values.size else math.nan
+
+
 def flip_outcome(log: FlipLog, plan: BackflipPlan, torque_limit_Nm: float) -> dict:
     """The measures of one flip (see the module docstring) from its log."""
     a = log.arrays()
+    finite = np.isfinite(a["p"]).all(axis=1) & np.isfinite(a["R"]).all(axis=(1, 2))
+    diverged = not finite.all()
+    a = {key: value[finite] for key, value in a.items()}  # a diverged run is judged up to its end
     t = a["t"]
     hind_liftoff, touchdown_plan = float(plan.phase_end_s[1]), float(plan.phase_end_s[2])
     stance = (t >= 0.0) & (t < hind_liftoff)
@@ -125,7 +134,8 @@ def flip_outcome(log: FlipLog, plan: BackflipPlan, torque_limit_Nm: float) -> di
     body_contact = bool(a["body_contact"][t >= 0.0].any())
     landing_forces = a["foot_forces"][t >= touchdown_s].sum(axis=1) if math.isfinite(touchdown_s) else []
     landed = (
-        math.isfinite(settle_error)
+        not diverged
+        and math.isfinite(settle_error)
         and settle_error < LANDING_ATTITUDE_TOLERANCE_RAD
         and not body_contact
         and excess <= JOINT_LIMIT_SLACK_RAD
@@ -141,15 +151,18 @@ def flip_outcome(log: FlipLog, plan: BackflipPlan, torque_limit_Nm: float) -> di
         "body_contact": body_contact,
         "peak_landing_force_N": float(max(landing_forces, default=0.0)),
         "max_joint_excess_rad": excess,
-        "min_kappa_inv": float(kappa_inverse(a["R"][stance]).min()),
-        "max_eR_stance_rad": float(max(e_r)),
-        "max_ep_stance_m": float(e_p.max()),
+        "diverged": diverged,
+        "min_kappa_inv": -_largest(-kappa_inverse(a["R"][stance])),
+        "max_eR_stance_rad": _largest(np.array(e_r)),
+        "max_ep_stance_m": _largest(e_p),
         "logR_y_monotonic": monotonic_decreasing(log_y),
         "pitch_monotonic": monotonic_decreasing(pitch),
-        "peak_knee_torque_Nm": float(tau[:, KNEES].max()),
-        "peak_torque_Nm": float(tau.max()),
-        "torque_saturation": float((tau >= torque_limit_Nm - 1e-9).any(axis=1).mean()),
-        "peak_joint_speed_radps": float(np.abs(a["dq"][t >= 0.0]).max()),
+        "peak_knee_torque_Nm": _largest(tau[:, KNEES]),
+        "peak_torque_Nm": _largest(tau),
+        "torque_saturation": float((tau >= torque_limit_Nm - 1e-9).any(axis=1).mean())
+        if len(tau)
+        else math.nan,
+        "peak_joint_speed_radps": _largest(np.abs(a["dq"][t >= 0.0])),
         "qp_failures": int(sum(not result.ok for result in log.mpc)),
         "mean_mpc_solve_ms": float(np.mean(solve_ms)) if solve_ms else math.nan,
     }

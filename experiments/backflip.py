@@ -252,6 +252,9 @@ def main(argv: list[str] | None = None) -> dict:
         )
     plan_mm = args.stage_mm if args.plan_stage_mm is None else args.plan_stage_mm
     low, high = CACHED_STAGES_MM[0], CACHED_STAGES_MM[-1]
+    if args.plan_stage_mm is None and not low <= plan_mm <= high:
+        parser.error(f"--stage-mm {plan_mm:g} has no plan of its own (plans cover {low}-{high} mm): "
+                     "give --plan-stage-mm")  # fmt: skip
     report.check_range(
         parser, "--plan-stage-mm", plan_mm, low, high, unit="mm", why="the cached plans' range"
     )

@@ -1,24 +1,28 @@
 """Control of the backflip on the jointed robot (paper V-D): RF-MPC through the two stance phases,
 the swing servo of eqs. 47-49 tucking the front legs, joint-space impedance for the landing.
 
-Phases, on the controller's clock (the flip starts at ``start_s``; plan time is t - start_s):
+Phases, on the controller's clock (the flip starts at ``start_s``; plan time is t - start_s), switched
+by the plan's schedule (:class:`rfmpc.backflip.BackflipContacts`):
 
 - hold (t < start_s): every leg holds the start posture by joint PD plus the static forces of the
   rigid body at rest, the front feet on the stage;
-- four-leg stance and hind stance (:class:`rfmpc.backflip.BackflipContacts`): the MPC tracks the
-  plan (:class:`rfmpc.backflip.BackflipReference`: the plan's forces are the horizon's force
-  reference) at its rate, the stance legs apply -J^T R^T u;
-- front legs after their lift-off: the swing servo of eqs. 47-49 on a foot path that folds each leg
-  over the body's back into the landing posture (a minimum-jerk joint path mapped through the
-  forward kinematics) within ``tuck_s``;
-- hind legs after their lift-off, and every leg after the planned touchdown: joint impedance toward
-  the landing posture (a minimum-jerk joint path from the lift-off angles, arriving at the planned
-  touchdown).
+- four-leg stance and hind stance: the MPC tracks the plan (:class:`rfmpc.backflip.BackflipReference`:
+  the plan's forces are the horizon's force reference) at its rate, the stance legs apply -J^T R^T u;
+- front legs after their lift-off: a minimum-jerk joint path folds each leg forward over the body
+  into the landing posture within ``tuck_s``, tracked by the swing servo of eqs. 47-49 on the path's
+  foot while that foot is well below the hip, by joint impedance above (where the foot nears the
+  ABAD axis's height and the workspace servo is singular);
+- hind legs after their lift-off: joint impedance along a path that swings the thighs backward over
+  the body's back, the knees folded halfway so the feet clear the ground, into the landing posture
+  just before the planned touchdown; every leg holds it by joint impedance through the landing.
 
 The landing posture (:func:`landing_posture`) stands the robot upside down on its four feet within
-the joint ranges of :data:`rfmpc.robot.JOINT_LIMITS_RAD`: the hind legs, which leave the ground
-stretched behind the body, stay near their hip limit with the knee almost straight; the front legs
-fold over the body's back (hip near its negative limit, knee bent) to the same height.
+the joint ranges of :data:`rfmpc.robot.JOINT_LIMITS_RAD`: every foot at the same distance from its
+hip along the body's z axis, which points down once the body is upside down.
+
+A knee momentum observer (eq. 52), when given, confirms each scheduled lift-off (its residual falls
+below the threshold) and detects the touchdown (it rises above it); :attr:`BackflipController.events`
+records both, for the evaluation of the flip.
 """
 
 from __future__ import annotations

@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default="baseline", help="'baseline' (zero action) or a PPO .zip path")
     p.add_argument(
         "--seconds", type=positive_float, default=None,
-        help="simulated seconds to run (required but for Panther/Backflip-v0, whose episode is one flip)",
+        help="simulated seconds to run (required but for Panther/Backflip-v0: one flip, cut short if given)",
     )  # fmt: skip
     p.add_argument("--seed", type=seed_int, default=0, help="seed of env.reset (>= 0)")
     p.add_argument("--out", type=Path, required=True, help="output directory (created)")

@@ -1,8 +1,10 @@
 """``python -m train.evaluate --env Panther/Backflip-v0``: one flip of a policy (by default the pure
 RF-MPC backflip, the zero action), its outcome and, on PyBullet, the plots of paper Fig. 17.
 
-Writes to ``--out``: ``metrics.json`` (the outcome of :func:`envs.backflip_outcome.flip_outcome`,
-``episode_return`` and ``reward_terms`` summed over the episode, and the run's settings), on
+The episode is one flip, about 2 s on PyBullet; ``--seconds`` cuts it short (then ``completed`` is
+false and the outcome is missing). Writes to ``--out``: ``metrics.json`` (``completed``, the outcome
+of :func:`envs.backflip_outcome.flip_outcome`, ``episode_return`` and ``reward_terms`` summed over
+the episode, and the run's settings), on
 PyBullet ``backflip.png`` (:func:`experiments.backflip.plot`) and ``trace.npz`` (the per-step log
 of :class:`envs.backflip_outcome.FlipLog`), with ``--video`` ``video.mp4``.
 """
@@ -51,7 +53,7 @@ def evaluate_flip(args: argparse.Namespace) -> dict:
             if args.video:
                 frames.append(env.render())
             if terminated or truncated or (args.seconds is not None and info["t"] >= args.seconds):
-                outcome = info.get("outcome", {})
+                outcome = {"completed": "outcome" in info, **info.get("outcome", {})}
                 break
         unwrapped = env.unwrapped
         metrics = {
