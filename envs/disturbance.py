@@ -1,7 +1,8 @@
-"""Disturbances for robustness evaluation: a timed push on the body."""
+"""Disturbances for robustness evaluation: timed pushes on the body."""
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,3 +41,27 @@ class Push:
         outside it: a :data:`envs.loops.Disturbance`."""
         start = self.start_s - 1e-9
         return self._wrench if start <= t_s < start + self.duration_s else None
+
+
+@dataclass(frozen=True)
+class PushSequence:
+    """Several pushes in one episode, none overlapping another (each a :class:`Push`)."""
+
+    pushes: tuple[Push, ...]
+
+    def __post_init__(self) -> None:
+        if not all(isinstance(push, Push) for push in self.pushes):
+            raise ConfigError(f"PushSequence takes Push objects, got {self.pushes!r}")
+        pushes = tuple(sorted(self.pushes, key=lambda push: push.start_s))
+        for first, second in itertools.pairwise(pushes):
+            if second.start_s < first.start_s + first.duration_s:
+                raise ConfigError(f"pushes overlap: {first} and {second}")
+        object.__setattr__(self, "pushes", pushes)
+
+    def wrench_at(self, t_s: float) -> ExternalWrench | None:
+        """The push acting at ``t_s`` [s], or None (a :data:`envs.loops.Disturbance`)."""
+        for push in self.pushes:
+            wrench = push.wrench_at(t_s)
+            if wrench is not None:
+                return wrench
+        return None

@@ -47,12 +47,13 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.backend import ForceBackend, JointBackend
-from envs.disturbance import Push
+from envs.disturbance import Push, PushSequence
 from envs.loops import HeldForceLoop, run_servo_loop
 from envs.rocking import RockingMotion
 from envs.srb_backend import SRBBackend
 from envs.tasks import TASKS
 from envs.tasks.base import check_command
+from envs.tasks.locomotion import GAIT_REFERENCES, VelocityTask
 from policies.actions import ActionParameterization, action_parameterization
 from rfmpc.errors import ActionError, ConfigError
 from rfmpc.fall import has_fallen
@@ -110,9 +111,9 @@ class TickSample:
     ok: bool
 
 
-def _checked_push(push) -> Push | None:
-    if push is not None and not isinstance(push, Push):
-        raise ValueError(f"push must be an envs.disturbance.Push or None, got {push!r}")
+def _checked_push(push) -> Push | PushSequence | None:
+    if push is not None and not isinstance(push, Push | PushSequence):
+        raise ValueError(f"push must be an envs.disturbance.Push, a PushSequence or None, got {push!r}")
     return push
 
 
@@ -142,7 +143,8 @@ class PantherEnv(gymnasium.Env):
         friction: ground friction coefficient (the MPC keeps its own mu of Table II).
         mass_scale: factor on the simulated robot's mass and inertia; the controller keeps the
             nominal model (a model-mismatch test).
-        push: a timed force on the body (:class:`envs.disturbance.Push`), in episode time.
+        push: timed forces on the body (:class:`envs.disturbance.Push` or
+            :class:`envs.disturbance.PushSequence`), in episode time.
         platform_motion: the rocking of the balance task's platform (default 0.15 rad at 0.5 Hz).
         state_source: what the controller and the observation see: "ground_truth" (the simulator's
             base state) or "estimator" (PyBullet only: the complementary filter of eq. 51 on a
@@ -156,6 +158,11 @@ class PantherEnv(gymnasium.Env):
             object following :class:`policies.actions.ActionParameterization`.
         reward_weights: weights by term name replacing the task's defaults (see the module
             docstring); unknown names raise.
+        motion: velocity tasks: another gait preset than the task's (``"walking_trot"``,
+            ``"running_trot"`` or ``"bound"``, each with its own Table II gains), e.g. for a
+            comparison of pure RF-MPC gaits.
+        ramp_accel_mps2: velocity tasks: the command's ramp from the stand [m/s^2] (default: the
+            reference's, 0.5 for the trots and 1 for the bound).
     """
 
     metadata = {"render_modes": ("rgb_array", "human"), "render_fps": 25}  # noqa: RUF012 - gymnasium's name
@@ -177,6 +184,8 @@ class PantherEnv(gymnasium.Env):
         contact_detection: str | None = None,
         action: str | ActionParameterization = "gait_footholds_body",
         reward_weights: Mapping[str, float] | None = None,
+        motion: str | None = None,
+        ramp_accel_mps2: float | None = None,
     ) -> None:
         if task not in TASKS or backend not in BACKENDS:
             raise ValueError(
@@ -210,6 +219,15 @@ class PantherEnv(gymnasium.Env):
         self.mass_scale = float(mass_scale)
         self.state_source, self.contact_detection = state_source, contact_detection
         self.world = self.task.world(platform_motion)
+        self._task_options = {}
+        if motion is not None or ramp_accel_mps2 is not None:
+            if not isinstance(self.task, VelocityTask):
+                raise ValueError(f"motion and ramp_accel_mps2 are for the velocity tasks, not {task!r}")
+            if motion is not None and motion not in GAIT_REFERENCES:
+                raise ValueError(f"motion must be one of {sorted(GAIT_REFERENCES)}, got {motion!r}")
+            if ramp_accel_mps2 is not None and not (np.isfinite(ramp_accel_mps2) and ramp_accel_mps2 > 0.0):
+                raise ValueError(f"ramp_accel_mps2 must be a finite number > 0, got {ramp_accel_mps2!r}")
+            self._task_options = {"motion": motion, "accel_mps2": ramp_accel_mps2}
         self._overrides = {
             "state_source": state_source, "contact_detection": contact_detection, "qp_solver": qp_solver,
             "servo_dt_s": PHYSICS_DT_S,
@@ -243,7 +261,7 @@ class PantherEnv(gymnasium.Env):
 
     def _stack_config(self, command: np.ndarray) -> StackConfig:
         gains = "exp" if self.backend == "pybullet" else "sim"
-        return replace(self.task.stack_config(gains, command), **self._overrides)
+        return replace(self.task.stack_config(gains, command, **self._task_options), **self._overrides)
 
     # --- episode ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):

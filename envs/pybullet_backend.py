@@ -24,6 +24,10 @@ from rfmpc.robot import PANTHER, ActuatorParams, RobotParams
 from rfmpc.srb import BodyState
 from rfmpc.stack import JointCommand, Measurement
 
+MOTOR_LOSS_PER_NM2 = 0.3
+"""Copper-loss coefficient of the motor model [W / (N m)^2] (the energy of a cost of transport, as
+in Yang et al., CoRL 2021)."""
+
 
 class PyBulletBackend:
     """The multibody Panther in its own PyBullet client.
@@ -88,6 +92,9 @@ class PyBulletBackend:
         at ``pose`` (the base state, whose velocities are ignored, and (12,) joint angles [rad]); a
         new IMU (biases drawn from ``rng``). Returns the first measurement (t = 0)."""
         self._steps = 0
+        self.motor_work_J = 0.0
+        """The motors' energy since the reset [J]: the integral of sum_j max(tau_j omega_j + 0.3
+        tau_j^2, 0) dt (mechanical power plus copper losses, none recovered)."""
         self._state = self.sim.reset(height_m=height_m, ground_z_m=self.world.ground_height_m)
         if pose is not None:
             self.sim.show(*pose)
@@ -121,6 +128,10 @@ class PyBulletBackend:
             tau = [min(max(x, -limit), limit) for x in tau]
         if self.platform is not None:
             self.platform.drive(self.t_s)
+        rates = before.dq.tolist()
+        self.motor_work_J += self.physics_dt_s * sum(
+            max(t * w + MOTOR_LOSS_PER_NM2 * t * t, 0.0) for t, w in zip(tau, rates)
+        )
         self.sim.step(tau, external_force_world)
         self._steps += 1
         self._state = state = self.sim.measure(contacts=False)

@@ -12,7 +12,7 @@ from envs.world import World
 from rfmpc.fall import LOCOMOTION_FALL, FallLimits
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState
-from rfmpc.stack import RampSpec, StackConfig, preset
+from rfmpc.stack import BoundSpec, RampSpec, StackConfig, preset
 
 LOCOMOTION_WEIGHTS = {
     "tracking": 1.0,
@@ -23,6 +23,10 @@ LOCOMOTION_WEIGHTS = {
     "qp_failure": -1.0,
 }
 """Default reward weights of the velocity tasks."""
+GAIT_REFERENCES: dict[str, type[RampSpec]] = {
+    "walking_trot": RampSpec, "running_trot": RampSpec, "bound": BoundSpec,
+}  # fmt: skip
+"""The gait presets a velocity task can run (``PantherEnv(motion=...)``) and their reference type."""
 
 
 def locomotion_kernels(
@@ -67,9 +71,15 @@ class VelocityTask:
         """Flat ground."""
         return World()
 
-    def stack_config(self, gains: str, command: np.ndarray) -> StackConfig:
-        """The preset on a velocity ramp to ``command``."""
+    def stack_config(
+        self, gains: str, command: np.ndarray, motion: str | None = None, accel_mps2: float | None = None
+    ) -> StackConfig:
+        """The preset on a velocity ramp to ``command``; ``motion`` another gait preset of
+        :data:`GAIT_REFERENCES` (its own gains and reference type), ``accel_mps2`` another ramp
+        [m/s^2] than the reference's default."""
         vx, vy, yaw_rate = (float(c) for c in command)
-        return preset(self.motion, gains, reference=self.reference(vx, vy, yaw_rate))
+        reference = self.reference if motion is None else GAIT_REFERENCES[motion]
+        ramp = {} if accel_mps2 is None else {"accel_mps2": float(accel_mps2)}
+        return preset(motion or self.motion, gains, reference=reference(vx, vy, yaw_rate, **ramp))
 
     reward_kernels = staticmethod(locomotion_kernels)

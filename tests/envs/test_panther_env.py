@@ -8,7 +8,8 @@ import pytest
 from gymnasium.utils import env_checker
 
 import envs  # noqa: F401 - registers the ids
-from rfmpc.errors import ActionError
+from envs.disturbance import Push, PushSequence
+from rfmpc.errors import ActionError, ConfigError
 
 IDS = ("Panther/Trot-v0", "Panther/Bound-v0", "Panther/Pose-v0", "Panther/Balance-v0")
 BACKENDS = ("pybullet", "srb")
@@ -255,3 +256,28 @@ def test_friction_option_reaches_the_pybullet_ground():
     plant = env.unwrapped.plant.sim
     assert plant.client.getDynamicsInfo(plant.ground, -1)[1] == pytest.approx(0.3)
     env.close()
+
+
+def test_another_gait_preset_and_ramp_on_a_velocity_task():
+    env = gymnasium.make("Panther/Trot-v0", backend="srb", motion="bound", ramp_accel_mps2=1.0).unwrapped
+    try:
+        assert env.stack_config.gait.name == "bound" and env.stack_config.reference.accel_mps2 == 1.0
+    finally:
+        env.close()
+    for kwargs, message in (
+        ({"motion": "gallop"}, "motion must be one of"),
+        ({"ramp_accel_mps2": 0.0}, "ramp"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            gymnasium.make("Panther/Trot-v0", backend="srb", **kwargs)
+    with pytest.raises(ValueError, match="velocity tasks"):
+        gymnasium.make("Panther/Pose-v0", backend="srb", motion="bound")
+
+
+def test_a_push_sequence_acts_push_by_push():
+    first, second = Push((10.0, 0.0, 0.0), 1.0, 0.2), Push((0.0, -5.0, 0.0), 2.0, 0.2)
+    pushes = PushSequence((second, first))
+    assert pushes.wrench_at(0.5) is None and pushes.wrench_at(2.1).force_world[1] == -5.0
+    assert pushes.wrench_at(1.1).force_world[0] == 10.0 and pushes.wrench_at(1.5) is None
+    with pytest.raises(ConfigError, match="overlap"):
+        PushSequence((first, Push((1.0, 0.0, 0.0), 1.1, 0.2)))
