@@ -1,9 +1,14 @@
-"""Export a trained SB3 PPO actor to TorchScript, for a robot runtime without stable-baselines3.
+"""Export a trained SB3 PPO actor to TorchScript or ONNX, for a robot runtime without
+stable-baselines3.
 
 ::
 
     python -m policies.export --model runs/ppo-trot/model.zip --out runs/ppo-trot/policy.pt
         [--vecnormalize PATH]
+    python -m policies.export --model runs/ppo-trot/model.zip --out runs/ppo-trot/policy.onnx
+
+An ``--out`` ending in ``.onnx`` writes ONNX (opset 17, input ``observation``, output ``action``,
+the batch dimension dynamic; run it with onnxruntime), anything else TorchScript.
 
 The exported module maps a batch of raw observations (B, 68) float32 to the deterministic action
 (B, 17) float32 in [-1, 1]: the Gaussian policy's mean, clipped to the action space exactly as
@@ -12,10 +17,12 @@ normalisation (``vecnormalize.pkl`` beside ``model.zip``, or ``ppo_vecnormalize_
 beside a checkpoint, with ``norm_obs``), the normalisation ``clip((obs - mean) / sqrt(var + eps),
 -clip_obs, clip_obs)`` is part of the module, computed in float64 as SB3 does.
 
-Load it with :func:`load_policy` or ``torch.jit.load(path)`` (libtorch in C++ as well);
-``policy.json`` in its extra files holds the observation and action sizes, the action bounds, whether
-observations are normalised, the source model and what the model was trained on (``training``: the
-env id, task, backend and action parameterisation :mod:`train.ppo` stores in the zip, or null).
+Load a TorchScript file with :func:`load_policy` or ``torch.jit.load(path)`` (libtorch in C++ as
+well), an ONNX file with :func:`load_onnx_policy` or any ONNX runtime; ``policy.json`` in the
+TorchScript file's extra files (in the ONNX model's metadata) holds the observation and action
+sizes, the action bounds, whether observations are normalised, the source model and what the model
+was trained on (``training``: the env id, task, backend and action parameterisation
+:mod:`train.ppo` stores in the zip, or null).
 
 Bad input (a missing ``--model``, a file that is not a stable-baselines3 PPO zip, unreadable or
 mismatched ``--vecnormalize`` statistics, an ``--out`` that is a folder or the model itself) exits
@@ -294,8 +301,11 @@ def export_policy(
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(f".{out.name}.{os.getpid()}.partial")
     try:
-        with _torchscript_deprecation_silenced():
-            torch.jit.save(traced, str(partial), _extra_files={METADATA_NAME: json.dumps(metadata)})
+        if out.suffix == ".onnx":
+            _save_onnx(actor, example, partial, metadata)
+        else:
+            with _torchscript_deprecation_silenced():
+                torch.jit.save(traced, str(partial), _extra_files={METADATA_NAME: json.dumps(metadata)})
         os.replace(partial, out)
     except BaseException:
         partial.unlink(missing_ok=True)
@@ -306,6 +316,38 @@ def export_policy(
                 break
         raise
     return traced
+
+
+def _save_onnx(actor: DeterministicActor, example: torch.Tensor, path: Path, metadata: dict) -> None:
+    """The actor as ONNX at ``path`` (the batch dimension dynamic), ``metadata`` as the model's
+    ``policy.json`` metadata entry."""
+    import onnx
+
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # the TorchScript-based exporter
+        torch.onnx.export(
+            actor, (example,), str(path), input_names=["observation"], output_names=["action"],
+            dynamic_axes={"observation": {0: "batch"}, "action": {0: "batch"}}, opset_version=17,
+            dynamo=False,
+        )  # fmt: skip
+    model = onnx.load(str(path))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = METADATA_NAME, json.dumps(metadata)
+    onnx.save(model, str(path))
+
+
+def load_onnx_policy(path: str | os.PathLike):
+    """An ONNX file written by :func:`export_policy`: (``policy(obs) -> action`` on (B, n_obs)
+    float32 arrays through onnxruntime, its metadata dict)."""
+    import onnxruntime
+
+    session = onnxruntime.InferenceSession(os.fspath(path), providers=["CPUExecutionProvider"])
+    metadata = json.loads(session.get_modelmeta().custom_metadata_map[METADATA_NAME])
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return session.run(None, {"observation": np.asarray(obs, dtype=np.float32)})[0]
+
+    return policy, metadata
 
 
 def _jsonable_metadata(value):
@@ -365,7 +407,7 @@ def build_parser() -> OneLineArgumentParser:
     """The command-line interface (see the module docstring)."""
     p = OneLineArgumentParser(prog="python -m policies.export", description=__doc__.split("\n\n")[0])
     p.add_argument("--model", required=True, help="an SB3 PPO .zip")
-    p.add_argument("--out", required=True, help="TorchScript file to write (e.g. DIR/policy.pt)")
+    p.add_argument("--out", required=True, help="file to write: DIR/policy.pt (TorchScript), DIR/policy.onnx")
     p.add_argument("--vecnormalize", default=None, help="VecNormalize .pkl (default: the one beside --model)")
     return p
 

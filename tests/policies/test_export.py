@@ -111,3 +111,25 @@ def test_state_dependent_exploration_is_refused(venv):
     model = PPO("MlpPolicy", venv, use_sde=True, n_steps=64, batch_size=32, device="cpu")
     with pytest.raises(ValueError, match="gSDE"):
         DeterministicActor(model.policy)
+
+
+def test_the_onnx_export_runs_in_onnxruntime_and_matches_predict(venv, tmp_path):
+    pytest.importorskip("onnxruntime")
+    from policies.export import load_onnx_policy
+
+    model = _perturbed_model(venv)
+    model.save(tmp_path / "model.zip")
+    obs = _observations(venv)
+    normalizer = VecNormalize(venv, norm_obs=True, norm_reward=False)
+    normalizer.obs_rms.mean = obs.mean(axis=0).astype(np.float64)
+    normalizer.obs_rms.var = obs.var(axis=0).astype(np.float64)
+    normalizer.save(str(vecnormalize_path_for(tmp_path / "model.zip")))
+    assert main(["--model", str(tmp_path / "model.zip"), "--out", str(tmp_path / "policy.onnx")]) == 0
+    policy, metadata = load_onnx_policy(tmp_path / "policy.onnx")
+    actions = policy(obs)
+    expected, _ = model.predict(normalizer.normalize_obs(obs), deterministic=True)
+    assert actions.shape == (len(obs), 17) and actions.dtype == np.float32
+    np.testing.assert_allclose(actions, expected, rtol=0.0, atol=1e-5)
+    assert np.any(np.abs(actions) < 0.9) and np.any(np.abs(actions) == 1.0)
+    assert metadata["normalizes_observations"] is True and metadata["observation_size"] == 68
+    np.testing.assert_allclose(policy(obs[:1]), expected[:1], rtol=0.0, atol=1e-5)  # any batch size
