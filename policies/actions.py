@@ -133,6 +133,49 @@ LANDING_HEIGHT_M = (0.17, 0.2, 0.21)
 front legs reach at most 0.211 m)."""
 
 
+RESIDUAL_FORCE_N = (10.0, 10.0, 15.0)
+"""Stance-force residual (x, y, z) at +-1, world frame [N]."""
+RESIDUAL_SWING_M = 0.03
+"""Swing-foot target residual (x, y, z) at +-1, world frame [m]."""
+
+
+@dataclass(frozen=True)
+class ResidualAction:
+    """24 entries: bounded residuals on what RF-MPC and the swing servo command.
+
+    ========  =====================================================  ================
+    index     meaning                                                range at +-1
+    ========  =====================================================  ================
+    0-11      stance-force residual (x, y, z) per leg FL, FR, HL,    +-10, +-10, +-15 N
+              HR, world frame, added to the MPC's forces and kept
+              in the friction pyramid (legs in stance only)
+    12-23     swing-foot target residual (x, y, z) per leg, world    +-0.03 m
+              frame (legs in swing only)
+    ========  =====================================================  ================
+
+    The zero action adds nothing: the pure RF-MPC baseline.
+    """
+
+    name: str = "residual"
+    size: int = 24
+    ranges: tuple[tuple[str, str], ...] = (
+        ("0-11", "stance-force residual (x, y, z) per leg, world frame: +-10, +-10, +-15 N"),
+        ("12-23", "swing-foot target residual (x, y, z) per leg, world frame: +-0.03 m"),
+    )
+
+    def apply(self, stack: LocomotionStack, action: np.ndarray, t_s: float) -> None:
+        """See the class docstring."""
+        forces = np.asarray(action[:12], dtype=float).reshape(4, 3) * RESIDUAL_FORCE_N
+        swing = np.asarray(action[12:24], dtype=float).reshape(4, 3) * RESIDUAL_SWING_M
+        stack.set_inputs(
+            StackInputs(  # zero residuals are none: the zero action is exactly the baseline
+                force_residual_world=forces if forces.any() else None,
+                swing_residual_world=swing if swing.any() else None,
+            ),
+            t_s,
+        )
+
+
 def _piecewise(values: tuple[float, float, float], a: float) -> float:
     """The value at ``a`` in [-1, 1] on the line through (-1, low), (0, mid), (1, high)."""
     low, mid, high = values
@@ -181,7 +224,8 @@ class FlipAction:
 
 
 ACTIONS: dict[str, ActionParameterization] = {
-    action.name: action for action in (GaitFootholdBodyAction(), GaitTimingAction(), FlipAction())
+    action.name: action
+    for action in (GaitFootholdBodyAction(), GaitTimingAction(), ResidualAction(), FlipAction())
 }
 """Every action parameterisation, by name."""
 

@@ -134,6 +134,11 @@ class LocomotionController:
         self.footholds_in_mpc = footholds_in_mpc
         self.foothold_offsets_world = np.zeros((4, 3))
         """(4, 3) offsets added to the capture-point footholds [m] (a policy's foothold residuals)."""
+        self.force_residual_world: np.ndarray | None = None
+        """(4, 3) added to the MPC's forces on the stance legs [N], {S}, then projected back into
+        the friction pyramid (a residual policy's); None for none."""
+        self.swing_residual_world: np.ndarray | None = None
+        """(4, 3) added to the swing feet's targets [m], {S} (a residual policy's); None for none."""
         self._feet = robot.nominal_feet_world()
         self._liftoff = self._feet.copy()
         self._footholds = self._feet.copy()
@@ -243,6 +248,17 @@ class LocomotionController:
         self.last_command = LocomotionCommand(result, self._swing_targets(t_s, progress, rate)[0], reference)
         return self.last_command
 
+    def applied_forces(self, forces_world: np.ndarray) -> np.ndarray:
+        """(4, 3) the MPC's forces plus :attr:`force_residual_world`, each kept in the friction
+        pyramid (|f_x|, |f_y| <= mu f_z, f_z >= 0) [N]; the forces themselves without a residual."""
+        if self.force_residual_world is None:
+            return forces_world
+        forces = forces_world + self.force_residual_world
+        forces[:, 2] = np.maximum(forces[:, 2], 0.0)
+        bound = self.mpc.config.mu * forces[:, 2:3]
+        forces[:, :2] = np.clip(forces[:, :2], -bound, bound)
+        return forces
+
     def joint_torques(
         self, t_s: float, body: BodyState, q: np.ndarray, dq: np.ndarray, tau: np.ndarray | None = None
     ) -> np.ndarray:
@@ -269,9 +285,12 @@ class LocomotionController:
             self._next_mpc_s = t_s + period if np.isinf(self._next_mpc_s) else self._next_mpc_s + period
         position, velocity, acceleration = self.swing_targets(t_s)
         position[:, 2] += self.robot.foot_radius_m  # the servo tracks the foot sphere centre
+        if self.swing_residual_world is not None:
+            position += self.swing_residual_world
         self._last_torques = leg_torques(
             q, dq, body.R_world_from_body, body.omega_body, body.v_com_world, stance,
-            self.last_command.mpc.forces_world, position, body.p_com_world, self.robot, self.actuators,
+            self.applied_forces(self.last_command.mpc.forces_world), position, body.p_com_world, self.robot,
+            self.actuators,
             self.swing_gains, velocity, acceleration, self.leg_inertia,
         )  # fmt: skip
         return self._last_torques

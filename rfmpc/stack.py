@@ -476,6 +476,9 @@ class StackInputs:
             command (velocity references only).
         height_offset_m: body-reference height offset [m].
         pitch_offset_rad: body-reference pitch offset about the body y-axis [rad].
+        force_residual_world: (4, 3) added to the MPC's stance forces [N], {S} (kept in the friction
+            pyramid); None for none.
+        swing_residual_world: (4, 3) added to the swing feet's targets [m], {S}; None for none.
         flip_plan_stage_mm: the backflip's plan by stage height [mm] (taken only before the flip
             starts); None keeps the current one.
         flip_force_scale: factor on the backflip plan's forces in the MPC reference.
@@ -489,6 +492,8 @@ class StackInputs:
     command_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     height_offset_m: float = 0.0
     pitch_offset_rad: float = 0.0
+    force_residual_world: np.ndarray | None = None
+    swing_residual_world: np.ndarray | None = None
     flip_plan_stage_mm: float | None = None
     flip_force_scale: float = 1.0
     landing_height_m: float | None = None
@@ -667,7 +672,16 @@ class LocomotionStack:
         """One MPC tick for a plant that takes forces, not joint torques (the SRB plant): the body
         state and the feet (4, 3) in {S} in; forces and swing-foot targets out."""
         self.body = body
-        return self.controller.update(t_s, body, p_feet_world)
+        command = self.controller.update(t_s, body, p_feet_world)
+        force_residual = getattr(self.controller, "force_residual_world", None)
+        swing_residual = getattr(self.controller, "swing_residual_world", None)
+        if force_residual is None and swing_residual is None:
+            return command
+        forces = self.controller.applied_forces(command.mpc.forces_world)
+        feet = (
+            command.swing_feet_world if swing_residual is None else command.swing_feet_world + swing_residual
+        )
+        return LocomotionCommand(replace(command.mpc, forces_world=forces), feet, command.reference)
 
     def in_stance(self, t_s) -> np.ndarray:
         """(4,) bool (or (n, 4) for n times): the legs in stance at ``t_s``."""
@@ -708,6 +722,8 @@ class LocomotionStack:
                 self._timing = timing
         offsets = inputs.foothold_offsets_world
         self.controller.foothold_offsets_world = np.zeros((4, 3)) if offsets is None else offsets
+        self.controller.force_residual_world = inputs.force_residual_world
+        self.controller.swing_residual_world = inputs.swing_residual_world
         if self._ramp is not None:
             spec = self.config.reference
             dvx, dvy, dyaw = inputs.command_offset

@@ -71,7 +71,7 @@ def test_check_env_passes_with_the_gait_timing_action(backend):
 
 
 def test_an_unknown_or_malformed_parameterisation_is_refused():
-    assert set(ACTIONS) == {"gait_footholds_body", "gait_timing", "flip_reference"}
+    assert set(ACTIONS) == {"gait_footholds_body", "gait_timing", "residual", "flip_reference"}
     assert isinstance(action_parameterization("gait_timing"), GaitTimingAction)
     custom = GaitFootholdBodyAction()
     assert action_parameterization(custom) is custom
@@ -81,3 +81,27 @@ def test_an_unknown_or_malformed_parameterisation_is_refused():
         action_parameterization(object())
     with pytest.raises(ValueError, match="one of"):
         gymnasium.make("Panther/Trot-v0", backend="srb", action="nope")
+
+
+@pytest.mark.parametrize("backend", ["srb", "pybullet"])
+def test_the_residual_action_is_the_baseline_at_zero_and_bounded_otherwise(backend):
+    zero = gymnasium.make("Panther/Trot-v0", backend=backend, action="residual").unwrapped
+    plain = gymnasium.make("Panther/Trot-v0", backend=backend).unwrapped
+    try:
+        assert zero.action_space.shape == (24,)
+        for env in (zero, plain):
+            env.reset(seed=4)
+        for _ in range(8):
+            a, *_ = zero.step(np.zeros(24, dtype=np.float32))
+            b, *_ = plain.step(np.zeros(17, dtype=np.float32))
+        np.testing.assert_array_equal(a[:51], b[:51])  # the same robot, bit for bit
+        controller = zero.stack.controller
+        zero.step(np.ones(24, dtype=np.float32))
+        np.testing.assert_allclose(controller.force_residual_world, np.tile([10.0, 10.0, 15.0], (4, 1)))
+        np.testing.assert_allclose(controller.swing_residual_world, 0.03)
+        forces = controller.applied_forces(controller.last_command.mpc.forces_world)
+        mu = controller.mpc.config.mu
+        assert (forces[:, 2] >= 0.0).all() and (np.abs(forces[:, :2]) <= mu * forces[:, 2:3] + 1e-9).all()
+    finally:
+        zero.close()
+        plain.close()
