@@ -163,6 +163,9 @@ class PantherEnv(gymnasium.Env):
             comparison of pure RF-MPC gaits.
         ramp_accel_mps2: velocity tasks: the command's ramp from the stand [m/s^2] (default: the
             reference's, 0.5 for the trots and 1 for the bound).
+        command_range: three (low, high) pairs: every reset without a ``"command"`` option draws
+            the command uniformly from them (training over a distribution of commands); None
+            keeps ``command``.
     """
 
     metadata = {"render_modes": ("rgb_array", "human"), "render_fps": 25}  # noqa: RUF012 - gymnasium's name
@@ -186,6 +189,7 @@ class PantherEnv(gymnasium.Env):
         reward_weights: Mapping[str, float] | None = None,
         motion: str | None = None,
         ramp_accel_mps2: float | None = None,
+        command_range: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None = None,
     ) -> None:
         if task not in TASKS or backend not in BACKENDS:
             raise ValueError(
@@ -214,6 +218,7 @@ class PantherEnv(gymnasium.Env):
             "friction": _checked_friction(friction),
         }
         self.command, self.push, self.friction = (self._defaults[key] for key in RESET_OPTIONS)
+        self.command_range = None if command_range is None else self._checked_range(command_range)
         if not (np.isfinite(mass_scale) and 0.0 < mass_scale <= 3.0):
             raise ValueError(f"mass_scale must be in (0, 3], got {mass_scale!r}")
         self.mass_scale = float(mass_scale)
@@ -276,6 +281,8 @@ class PantherEnv(gymnasium.Env):
         """
         episode = self._episode_options(options)
         super().reset(seed=seed)
+        if self.command_range is not None and "command" not in (options or {}):
+            episode["command"] = self.np_random.uniform(self.command_range[:, 0], self.command_range[:, 1])
         if not np.array_equal(episode["command"], self.command):
             self.stack_config = self._stack_config(episode["command"])
             self.stack = LocomotionStack.from_config(self.stack_config)
@@ -294,6 +301,20 @@ class PantherEnv(gymnasium.Env):
                 self.stack, self.plant.sim, self.timing.physics_steps_per_mpc, disturbance
             )
         return self._observation(), {"t": 0.0}
+
+    def _checked_range(self, command_range) -> np.ndarray:
+        """(3, 2) the command range, each (low, high) within the task's limits."""
+        try:
+            bounds = np.asarray(command_range, dtype=float)
+        except (TypeError, ValueError):
+            bounds = np.full(0, np.nan)
+        if bounds.shape != (3, 2) or not np.isfinite(bounds).all() or (bounds[:, 0] > bounds[:, 1]).any():
+            raise ValueError(
+                f"command_range must be three (low, high) pairs, low <= high, got {command_range!r}"
+            )
+        check_command(self.task, bounds[:, 0])
+        check_command(self.task, bounds[:, 1])
+        return bounds
 
     def _episode_options(self, options) -> dict:
         """The make-time values with ``options`` applied, checked."""

@@ -281,3 +281,27 @@ def test_a_push_sequence_acts_push_by_push():
     assert pushes.wrench_at(1.1).force_world[0] == 10.0 and pushes.wrench_at(1.5) is None
     with pytest.raises(ConfigError, match="overlap"):
         PushSequence((first, Push((1.0, 0.0, 0.0), 1.1, 0.2)))
+
+
+def test_a_command_range_draws_a_command_at_every_reset():
+    env = gymnasium.make(
+        "Panther/Trot-v0", backend="srb", command_range=((0.2, 1.6), (0.0, 0.0), (-0.5, 0.5))
+    )
+    try:
+        commands = []
+        for seed in range(4):
+            env.reset(seed=seed)
+            commands.append(env.unwrapped.command.copy())
+            assert env.unwrapped.stack.velocity_command.vx == pytest.approx(commands[-1][0])
+        commands = np.array(commands)
+        assert (commands[:, 0] >= 0.2).all() and (commands[:, 0] <= 1.6).all() and (commands[:, 1] == 0).all()
+        assert len(np.unique(commands[:, 0])) == 4
+        env.reset(seed=0)
+        np.testing.assert_array_equal(env.unwrapped.command, commands[0])  # seeded
+        env.reset(seed=9, options={"command": (0.4, 0.0, 0.0)})
+        np.testing.assert_array_equal(env.unwrapped.command, [0.4, 0.0, 0.0])  # an explicit one wins
+    finally:
+        env.close()
+    for bad in (((0.2, 9.0), (0, 0), (0, 0)), ((1.0, 0.2), (0, 0), (0, 0)), "fast"):
+        with pytest.raises(ValueError):
+            gymnasium.make("Panther/Trot-v0", backend="srb", command_range=bad)
