@@ -6,7 +6,7 @@ episode, so that two policies compare on the same draws.
     python -m train.benchmark TASK --policy baseline|preset:NAME|best-preset|PATH --episodes N
         --seed S --out DIR [--backend pybullet|srb] [--speed LO HI] [--push-N LO HI]
         [--friction LO HI] [--mass-scale LO HI] [--stage-mm LO HI] [--workers K] [--seconds T]
-        [--calibration-episodes M]
+        [--calibration-episodes M] [--ray auto|local|ADDRESS]
 
 Tasks (:data:`BENCHMARKS`):
 
@@ -36,7 +36,7 @@ tau_j^2, 0) dt, over m g times the path length; PyBullet only), ``return``. ``me
 holds them per episode in seed order with the conditions drawn, and their means (velocity error and
 cost of transport over the surviving episodes); ``benchmark.png`` plots survival and cost of
 transport against each condition. Episodes run in parallel over ``--workers`` processes (default:
-the machine's cores).
+the machine's cores), or with ``--ray`` as Ray tasks over a cluster.
 """
 
 from __future__ import annotations
@@ -162,6 +162,8 @@ def _policy(spec: str, env):
 
 def make_env(task: str, policy: str, conditions: dict, backend: str):
     """The environment of one episode and its reset options."""
+    import envs  # noqa: F401, F811 - the ids, also in a worker that unpickled this function by value
+
     benchmark = BENCHMARKS[task]
     kwargs = {
         "backend": backend,
@@ -247,8 +249,17 @@ def _run(job: tuple) -> dict:
     return run_episode(*job)
 
 
-def run_all(jobs: list[tuple], workers: int) -> list[dict]:
-    """Episodes in parallel (a fork pool of ``workers`` processes), results in job order."""
+def run_all(jobs: list[tuple], workers: int, ray_address: str | None = None) -> list[dict]:
+    """Episodes in parallel, results in job order: as Ray tasks on the cluster at ``ray_address``
+    (one CPU each), else in a fork pool of ``workers`` processes."""
+    if ray_address is not None:
+        import ray
+
+        from train.ray_vec_env import connect
+
+        connect(ray_address)
+        remote = ray.remote(num_cpus=1)(_run)
+        return ray.get([remote.remote(job) for job in jobs])
     if workers <= 1 or len(jobs) <= 1:
         return [_run(job) for job in jobs]
     with get_context("fork").Pool(min(workers, len(jobs))) as pool:
@@ -381,6 +392,12 @@ def build_parser() -> argparse.ArgumentParser:
         )
     p.add_argument("--workers", type=int_at_least(1), default=os.cpu_count() or 1, help="parallel episodes")
     p.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS",
+        help="run the episodes as Ray tasks on the cluster at ADDRESS (auto, local, host:port)",
+    )
+    p.add_argument(
         "--seconds", type=finite_float, default=None, help="episode length [s] (default the task's)"
     )
     p.add_argument(
@@ -446,7 +463,7 @@ def main(argv: list[str] | None = None) -> dict:
             for name in PRESETS
             for k in range(count)
         ]
-        runs = run_all(jobs, args.workers)
+        runs = run_all(jobs, args.workers, args.ray)
         calibration = {name: runs[i * count : (i + 1) * count] for i, name in enumerate(PRESETS)}
         calibration_summary = {name: summarise(results) for name, results in calibration.items()}
         policies = [f"preset:{name}" for name in best_preset_choices(calibration, conditions, args.ranges)]
@@ -454,7 +471,7 @@ def main(argv: list[str] | None = None) -> dict:
         (args.task, policies[k], args.seed, k, conditions[k], args.backend, seconds)
         for k in range(args.episodes)
     ]
-    results = run_all(jobs, args.workers)
+    results = run_all(jobs, args.workers, args.ray)
     if args.policy == "best-preset":
         for result, policy in zip(results, policies):
             result["preset"] = policy.split(":", 1)[1]

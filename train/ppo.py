@@ -89,7 +89,7 @@ from stable_baselines3 import __version__ as sb3_version
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
 import envs  # noqa: F401 - registers the Panther ids
 from policies.export import (
@@ -113,6 +113,7 @@ SUMMARY_NAME = "train_summary.json"
 LAST_EPISODES = 20
 """Number of most recent episodes averaged in ``train_summary.json``."""
 """Seeds go to ``numpy.random.seed`` (and env copy ``i`` gets ``seed + i``): 0 .. 2**32 - 1."""
+VEC_ENVS = ("dummy", "subproc", "ray")
 LOG_STD_RANGE = (-10.0, 2.0)
 """Accepted ``log_std_init``: a standard deviation of 4.5e-5 .. 7.4 (the actions live in [-1, 1])."""
 
@@ -127,7 +128,10 @@ class PPOConfig:
         total_timesteps: environment steps (decisions of 0.04 s) in total, summed over ``n_envs``.
         seed: seeds Python, NumPy, torch, the spaces and the environment resets.
         out_dir: where the model, checkpoints, monitor files and summary go.
-        n_envs: environment copies stepped in lockstep (``DummyVecEnv``, in this process).
+        n_envs: environment copies stepped in lockstep.
+        vec_env: where they run: ``"dummy"`` (this process), ``"subproc"`` (one process each,
+            SB3's ``SubprocVecEnv``) or ``"ray"`` (one Ray actor each, :class:`train.ray_vec_env.RayVecEnv`).
+        ray_address: the Ray cluster for ``vec_env="ray"``: ``"auto"``, ``"local"`` or an address.
         checkpoint_every: environment steps between checkpoints (summed over envs); 0 for none.
         resume: path of a saved model (``.zip``) to continue from (its hyperparameters are used).
         env_kwargs: extra keyword arguments of ``gymnasium.make`` (e.g. ``{"command": (0.3, 0, 0)}``).
@@ -146,6 +150,8 @@ class PPOConfig:
     seed: int = 0
     out_dir: str = "runs/ppo"
     n_envs: int = 1
+    vec_env: str = "dummy"
+    ray_address: str = "auto"
     checkpoint_every: int = 10_000
     resume: str | None = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -175,6 +181,8 @@ class PPOConfig:
             )
         if self.checkpoint_every < 0:
             raise ValueError(f"checkpoint_every must be >= 0, got {self.checkpoint_every}")
+        if self.vec_env not in VEC_ENVS:
+            raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {self.vec_env!r}")
         if (self.n_steps * self.n_envs) % self.batch_size:
             raise ValueError(
                 f"n_steps * n_envs = {self.n_steps * self.n_envs} must be a multiple of batch_size "
@@ -234,6 +242,8 @@ def make_env(
     Returns:
         The Monitor-wrapped environment, already reset once with ``seed``.
     """
+    import envs  # noqa: F401, F811 - the ids, also in a worker that unpickled this function by value
+
     env = gymnasium.make(env_id, backend=backend, **env_kwargs)
     filename = None
     if monitor_dir is not None:
@@ -247,14 +257,22 @@ def make_env(
 
 
 def make_vec_env(config: PPOConfig, monitor_dir: str | os.PathLike | None, append_monitor: bool = False):
-    """``config.n_envs`` seeded :func:`make_env` copies in a ``DummyVecEnv``, wrapped in VecNormalize
-    as ``config`` says (or with the statistics saved beside ``config.resume``, if any)."""
+    """``config.n_envs`` seeded :func:`make_env` copies in the ``config.vec_env`` vectorised env,
+    wrapped in VecNormalize as ``config`` says (or with the statistics saved beside
+    ``config.resume``, if any)."""
     env_id, backend, kwargs = config.env_id, config.backend, config.env_kwargs
     thunks = [
         partial(make_env, env_id, backend, config.seed + rank, monitor_dir, rank, append_monitor, **kwargs)
         for rank in range(config.n_envs)
     ]
-    venv = DummyVecEnv(thunks)
+    if config.vec_env == "subproc":
+        venv = SubprocVecEnv(thunks, start_method="fork")
+    elif config.vec_env == "ray":
+        from train.ray_vec_env import RayVecEnv
+
+        venv = RayVecEnv(thunks, config.ray_address)
+    else:
+        venv = DummyVecEnv(thunks)
     if config.resume is not None and vecnormalize_path_for(config.resume).exists():
         venv = VecNormalize.load(str(vecnormalize_path_for(config.resume)), venv)
         venv.training = True
@@ -381,7 +399,7 @@ def train(config: PPOConfig, progress_bar: bool = False, progress_stream=None):
         model = PPO.load(config.resume, env=venv, device="cpu", seed=config.seed)
     else:
         model = build_model(config, venv)
-    metadata = policy_metadata(_first_env(venv), config.env_id)
+    metadata = _training_metadata(config, venv)
     setattr(model, TRAINING_METADATA_ATTRIBUTE, metadata)  # saved in the zip, checkpoints included
     start_steps = model.num_timesteps
     rollout = model.n_steps * model.n_envs
@@ -446,17 +464,34 @@ def train(config: PPOConfig, progress_bar: bool = False, progress_stream=None):
     return model
 
 
-def _first_env(venv) -> gymnasium.Env:
-    """Copy 0 of a (possibly VecNormalize-wrapped) DummyVecEnv."""
-    return (venv.unwrapped if hasattr(venv, "unwrapped") else venv).envs[0]
+def _base(venv):
+    """The vectorised env under a VecNormalize (or the env itself)."""
+    return venv.unwrapped if hasattr(venv, "unwrapped") else venv
+
+
+def _training_metadata(config: PPOConfig, venv) -> dict[str, Any]:
+    """:func:`train.policy_io.policy_metadata` of the training env (copy 0 in this process, or a
+    probe built alike when the copies run elsewhere)."""
+    base = _base(venv)
+    if isinstance(base, DummyVecEnv):
+        return policy_metadata(base.envs[0], config.env_id)
+    probe = gymnasium.make(
+        config.env_id, backend=config.backend, disable_env_checker=True, **config.env_kwargs
+    )
+    try:
+        return policy_metadata(probe, config.env_id)
+    finally:
+        probe.close()
 
 
 def _episode_stats(venv) -> tuple[list[float], list[int]]:
-    """Raw returns and lengths of this process's finished episodes, in time order over all copies."""
-    episodes = []
-    for monitor in venv.unwrapped.envs if hasattr(venv, "unwrapped") else venv.envs:
-        times = monitor.get_episode_times()
-        episodes += zip(times, monitor.get_episode_rewards(), monitor.get_episode_lengths())
+    """Raw returns and lengths of this run's finished episodes, in time order over all copies (from
+    each copy's Monitor, wherever it runs)."""
+    base = _base(venv)
+    columns = [
+        base.env_method(name) for name in ("get_episode_times", "get_episode_rewards", "get_episode_lengths")
+    ]
+    episodes = [episode for copy in zip(*columns) for episode in zip(*copy)]
     episodes.sort(key=lambda e: e[0])
     return [float(e[1]) for e in episodes], [int(e[2]) for e in episodes]
 
@@ -563,7 +598,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=seed_int, default=0, help=f"0 .. {MAX_SEED}")
     p.add_argument("--out", required=True, help="output directory (under runs/); created")
-    p.add_argument("--n-envs", type=int_at_least(1), default=1, help="environment copies (DummyVecEnv)")
+    p.add_argument("--n-envs", type=int_at_least(1), default=1, help="environment copies")
+    p.add_argument(
+        "--vec-env",
+        choices=VEC_ENVS,
+        default=None,
+        help="where the copies run: this process (dummy, default), subprocesses, Ray actors",
+    )
+    p.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS",
+        help="run the copies as Ray actors on the cluster at ADDRESS (auto, local, host:port)",
+    )
     p.add_argument(
         "--checkpoint-every", type=int_at_least(0), default=10_000, help="env steps per checkpoint; 0: none"
     )
@@ -608,6 +655,8 @@ def config_from_args(args: argparse.Namespace) -> PPOConfig:
         seed=args.seed,
         out_dir=args.out,
         n_envs=args.n_envs,
+        vec_env="ray" if args.ray is not None else (args.vec_env or "dummy"),
+        ray_address=args.ray or "auto",
         checkpoint_every=args.checkpoint_every,
         resume=args.resume,
         log_std_init=args.log_std_init,
@@ -630,6 +679,10 @@ def check_args(args: argparse.Namespace) -> tuple[PPOConfig, str | None]:
     ids = panther_env_ids()
     if args.env not in ids:
         raise ConfigError(f"--env must be one of {', '.join(ids)}, got {args.env!r}")
+    if args.ray is not None and args.vec_env not in (None, "ray"):
+        raise ConfigError(
+            f"--ray runs the copies as Ray actors: it does not go with --vec-env {args.vec_env}"
+        )
     if args.seed > MAX_SEED - (args.n_envs - 1):
         raise ConfigError(
             f"--seed {args.seed} + --n-envs {args.n_envs} - 1 exceeds {MAX_SEED} (env copy i uses seed + i)"
