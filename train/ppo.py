@@ -4,6 +4,11 @@
 
     python -m train.ppo --env Panther/Trot-v0 --backend srb --timesteps 50000 --seed 0 --out runs/ppo-trot
         [--n-envs 1] [--checkpoint-every 10000] [--resume runs/ppo-trot/checkpoints/ppo_20000_steps.zip]
+        [--vec-env dummy|subproc|ray] [--ray auto|local|ADDRESS]
+
+The ``--n-envs`` copies run in this process (``dummy``, the default), in subprocesses
+(``subproc``) or as Ray actors (``--ray``: :class:`train.ray_vec_env.RayVecEnv`, on a local Ray or
+a multi-machine cluster).
 
 Writes into ``--out``: ``model.zip`` (the final SB3 model), ``vecnormalize.pkl`` (the running
 statistics of :class:`~stable_baselines3.common.vec_env.VecNormalize`; by default only the reward is
