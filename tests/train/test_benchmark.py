@@ -141,3 +141,28 @@ def test_careless_input_exits_2_with_one_error_line(argv, fragment, tmp_path, ca
     errors = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]
     assert len(errors) == 1 and fragment in errors[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_best_preset_calibrates_on_a_disjoint_seed_and_names_its_choices(tmp_path):
+    metrics = main(
+        [
+            "speed-sweep",
+            "--policy",
+            "best-preset",
+            "--calibration-episodes",
+            "2",
+            "--episodes",
+            "2",
+            "--backend",
+            "srb",
+            "--seconds",
+            "1",
+            "--seed",
+            "5",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert metrics["calibration"]["seed"] == 5 + 1_000_000
+    assert set(metrics["calibration"]["presets"]) == {"walking_trot", "running_trot", "bound"}
+    assert all(e["preset"] in ("walking_trot", "running_trot", "bound") for e in metrics["per_episode"])
