@@ -237,6 +237,8 @@ class PantherEnv(gymnasium.Env):
             "state_source": state_source, "contact_detection": contact_detection, "qp_solver": qp_solver,
             "servo_dt_s": PHYSICS_DT_S,
         }  # fmt: skip
+        self._episode_motion: str | None = None
+        """The gait preset this episode's action chose (None: the make-time gait)."""
         self.stack_config = self._stack_config(self.command)
         try:
             self.timing = self.stack_config.timing(float(decision_period_s))
@@ -244,6 +246,10 @@ class PantherEnv(gymnasium.Env):
             raise ValueError(f"decision_period_s must be a multiple of the MPC period: {error}") from None
         self.decision_period_s = self.timing.decision_dt_s
         self.action = action_parameterization(action)
+        if hasattr(self.action, "motion") and not isinstance(self.task, VelocityTask):
+            raise ValueError(
+                f"action {self.action.name!r} chooses a gait preset: a velocity task's, not {task!r}"
+            )
         self.reward_weights = dict(self.task.reward_weights)
         unknown = set(reward_weights or {}) - set(self.reward_weights)
         if unknown:
@@ -264,9 +270,18 @@ class PantherEnv(gymnasium.Env):
         self.tick_recorder: Callable[[TickSample], None] | None = None
         """Called with a :class:`TickSample` after every MPC tick while set (evaluation)."""
 
-    def _stack_config(self, command: np.ndarray) -> StackConfig:
+    def _stack_config(self, command: np.ndarray, motion: str | None = None) -> StackConfig:
+        """The stack of ``command`` on the make-time gait, or on the gait preset ``motion``."""
         gains = "exp" if self.backend == "pybullet" else "sim"
-        return replace(self.task.stack_config(gains, command, **self._task_options), **self._overrides)
+        options = dict(self._task_options, **({"motion": motion} if motion is not None else {}))
+        return replace(self.task.stack_config(gains, command, **options), **self._overrides)
+
+    def _rebuild_stack(self, motion: str | None) -> None:
+        """A new stack for this episode's command on ``motion`` (None: the make-time gait)."""
+        self.stack_config = self._stack_config(self.command, motion)
+        self.timing = self.stack_config.timing(self.decision_period_s)
+        self.stack = LocomotionStack.from_config(self.stack_config)
+        self._episode_motion = motion
 
     # --- episode ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -283,10 +298,10 @@ class PantherEnv(gymnasium.Env):
         super().reset(seed=seed)
         if self.command_range is not None and "command" not in (options or {}):
             episode["command"] = self.np_random.uniform(self.command_range[:, 0], self.command_range[:, 1])
-        if not np.array_equal(episode["command"], self.command):
-            self.stack_config = self._stack_config(episode["command"])
-            self.stack = LocomotionStack.from_config(self.stack_config)
+        changed = not np.array_equal(episode["command"], self.command) or self._episode_motion is not None
         self.command, self.push, self.friction = (episode[key] for key in RESET_OPTIONS)
+        if changed:
+            self._rebuild_stack(None)
         height = PANTHER.nominal_height_m + float(self.np_random.uniform(-0.005, 0.005))
         if self.plant is None:
             self.plant = self._make_backend()
@@ -295,12 +310,26 @@ class PantherEnv(gymnasium.Env):
         self.stack.reset(self._measurement)
         self._t = 0.0
         self._last_action = np.zeros(self.action.size)
+        self._start_loop()
+        return self._observation(), {"t": 0.0}
+
+    def _start_loop(self) -> None:
+        """The SRB backend's held-force loop around the current stack (PyBullet needs none)."""
         if self.backend == "srb":
             disturbance = None if self.push is None else self.push.wrench_at
             self._loop = HeldForceLoop(
                 self.stack, self.plant.sim, self.timing.physics_steps_per_mpc, disturbance
             )
-        return self._observation(), {"t": 0.0}
+
+    def _choose_motion(self, action: np.ndarray) -> None:
+        """At the first decision, switch to the gait preset ``action`` chooses, if its
+        parameterisation chooses one (the robot still stands: the new stack starts from the same
+        measurement)."""
+        motion = self.action.motion(action)
+        if motion != self._episode_motion:
+            self._rebuild_stack(motion)
+            self.stack.reset(self._measurement)
+            self._start_loop()
 
     def _checked_range(self, command_range) -> np.ndarray:
         """(3, 2) the command range, each (low, high) within the task's limits."""
@@ -360,6 +389,8 @@ class PantherEnv(gymnasium.Env):
         if not np.isfinite(action).all():
             raise ActionError(f"action must be finite, got {action}")
         action = np.clip(action, -1.0, 1.0)
+        if self._t == 0.0 and hasattr(self.action, "motion"):
+            self._choose_motion(action)
         self.action.apply(self.stack, action, self._t)
         steps = self.timing.physics_steps_per_decision
         results = self._advance_pybullet(steps) if self.backend == "pybullet" else self._advance_srb(steps)

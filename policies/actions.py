@@ -7,7 +7,8 @@ task's reference). Gait timing waits for the end of the gait's start-up stance (
 trot, 0.23 s into the bound) and is ignored by always-stance gaits (pose, balance).
 
 Adding one: a class with ``name``, ``size``, ``ranges`` and ``apply(stack, action, t_s)``, and its
-entry in :data:`ACTIONS`.
+entry in :data:`ACTIONS`. One that also has ``motion(action)`` chooses a gait preset: the velocity
+environments call it at an episode's first decision and rebuild the stack on that preset.
 """
 
 from __future__ import annotations
@@ -124,6 +125,54 @@ class GaitTimingAction:
         stack.set_inputs(StackInputs(stance_s=stance, swing_s=swing, phase_shift=shift), t_s)
 
 
+GAIT_PRESET_CHOICES = ((1.0 / 3.0, "running_trot"), (2.0 / 3.0, "bound"))
+"""Entry 0 of :class:`GaitPresetAction`: from each threshold up, this gait preset (below the first:
+the environment's own gait)."""
+
+
+@dataclass(frozen=True)
+class GaitPresetAction:
+    """18 entries: a gait preset chosen at the first decision, then the 17 of
+    :class:`GaitFootholdBodyAction`.
+
+    ========  =====================================================  ==================
+    index     meaning                                                range
+    ========  =====================================================  ==================
+    0         gait preset, read at the first decision only (the      < 1/3: own gait,
+              robot still stands): each preset with its own          [1/3, 2/3): running
+              Table II gains and reference (velocity tasks)          trot, >= 2/3: bound
+    1-17      entries 0-16 of :class:`GaitFootholdBodyAction`        as there
+    ========  =====================================================  ==================
+
+    The thresholds are ordered by speed, so a policy that moves entry 0 smoothly with the commanded
+    speed passes from the environment's gait through the running trot to the bound. The zero action
+    is the pure baseline on the environment's own gait.
+    """
+
+    name: str = "gait_preset_footholds_body"
+    size: int = 18
+    ranges: tuple[tuple[str, str], ...] = (
+        (
+            "0",
+            "gait preset at the first decision: < 1/3 the env's own gait, [1/3, 2/3) running trot, "
+            ">= 2/3 bound",
+        ),
+        ("1-17", "entries 0-16 of gait_footholds_body"),
+    )
+
+    def motion(self, action: np.ndarray) -> str | None:
+        """The gait preset entry 0 of ``action`` (18,) chooses; None for the environment's own."""
+        chosen = None
+        for threshold, preset_name in GAIT_PRESET_CHOICES:
+            if action[0] >= threshold:
+                chosen = preset_name
+        return chosen
+
+    def apply(self, stack: LocomotionStack, action: np.ndarray, t_s: float) -> None:
+        """Entries 1-17 as :class:`GaitFootholdBodyAction` (the preset is the environment's to set)."""
+        GaitFootholdBodyAction().apply(stack, action[1:], t_s)
+
+
 FLIP_STAGE_MM = (50.0, 80.0, 150.0)
 """The backflip plan's stage height at -1, 0 and +1 [mm] (linear in between)."""
 FLIP_FORCE_RANGE = 0.15
@@ -225,7 +274,13 @@ class FlipAction:
 
 ACTIONS: dict[str, ActionParameterization] = {
     action.name: action
-    for action in (GaitFootholdBodyAction(), GaitTimingAction(), ResidualAction(), FlipAction())
+    for action in (
+        GaitFootholdBodyAction(),
+        GaitTimingAction(),
+        GaitPresetAction(),
+        ResidualAction(),
+        FlipAction(),
+    )
 }
 """Every action parameterisation, by name."""
 

@@ -1,4 +1,4 @@
-"""Export a trained SB3 PPO actor to TorchScript or ONNX, for a robot runtime without
+"""Export a trained SB3 PPO or SAC actor to TorchScript or ONNX, for a robot runtime without
 stable-baselines3.
 
 ::
@@ -11,20 +11,22 @@ An ``--out`` ending in ``.onnx`` writes ONNX (opset 17, input ``observation``, o
 the batch dimension dynamic; run it with onnxruntime), anything else TorchScript.
 
 The exported module maps a batch of raw observations (B, 68) float32 to the deterministic action
-(B, 17) float32 in [-1, 1]: the Gaussian policy's mean, clipped to the action space exactly as
-``model.predict(obs, deterministic=True)`` does. If the model was trained with observation
-normalisation (``vecnormalize.pkl`` beside ``model.zip``, or ``ppo_vecnormalize_<N>_steps.pkl``
-beside a checkpoint, with ``norm_obs``), the normalisation ``clip((obs - mean) / sqrt(var + eps),
--clip_obs, clip_obs)`` is part of the module, computed in float64 as SB3 does.
+(B, 17) float32 in [-1, 1], as ``model.predict(obs, deterministic=True)`` computes it: for PPO the
+Gaussian policy's mean, clipped to the action space; for SAC the tanh of the squashed Gaussian's
+mean, scaled from [-1, 1] to the action space (gSDE or not). If the model was trained with
+observation normalisation (``vecnormalize.pkl`` beside ``model.zip``, or
+``<algo>_vecnormalize_<N>_steps.pkl`` beside a checkpoint ``<algo>_<N>_steps.zip``, with
+``norm_obs``), the normalisation ``clip((obs - mean) / sqrt(var + eps), -clip_obs, clip_obs)`` is
+part of the module, computed in float64 as SB3 does.
 
 Load a TorchScript file with :func:`load_policy` or ``torch.jit.load(path)`` (libtorch in C++ as
 well), an ONNX file with :func:`load_onnx_policy` or any ONNX runtime; ``policy.json`` in the
 TorchScript file's extra files (in the ONNX model's metadata) holds the observation and action
 sizes, the action bounds, whether observations are normalised, the source model and what the model
-was trained on (``training``: the env id, task, backend and action parameterisation
-:mod:`train.ppo` stores in the zip, or null).
+was trained on (``training``: the env id, task, backend, action parameterisation and algorithm
+``python -m train`` stores in the zip, or null).
 
-Bad input (a missing ``--model``, a file that is not a stable-baselines3 PPO zip, unreadable or
+Bad input (a missing ``--model``, a file that is not a stable-baselines3 PPO or SAC zip, unreadable or
 mismatched ``--vecnormalize`` statistics, an ``--out`` that is a folder or the model itself) exits
 with status 2 and a one-line message on stderr; the module is written to a temporary file and
 renamed, so nothing is left half-written.
@@ -52,11 +54,19 @@ from torch import nn
 
 from rfmpc.errors import ConfigError
 
-CHECKPOINT_PREFIX = "ppo"
 VECNORMALIZE_NAME = "vecnormalize.pkl"
 METADATA_NAME = "policy.json"
 TRAINING_METADATA_ATTRIBUTE = "panther_metadata"
-"""Attribute of an SB3 model (saved in its zip's ``data``) with what :mod:`train.ppo` trained it on."""
+"""Attribute of an SB3 model (saved in its zip's ``data``) with what ``python -m train`` trained it on."""
+SB3_POLICY_MODULES = {
+    "stable_baselines3.common.policies": "PPO",
+    "stable_baselines3.sac.policies": "SAC",
+}
+"""The SB3 algorithm of a saved model, by the module of its policy class (the zip's ``data`` names it):
+PPO's ``ActorCriticPolicy`` and SAC's ``SACPolicy``."""
+KNOWN_MODELS = " or ".join(sorted(set(SB3_POLICY_MODULES.values())))
+CHECKPOINT_PATTERN = re.compile(r"(\w+?)_(\d+)_steps\.zip")
+"""SB3's ``CheckpointCallback`` names, ``<prefix>_<N>_steps.zip`` (``python -m train``: the algorithm)."""
 
 
 class PolicyFileError(ConfigError):
@@ -95,39 +105,41 @@ def resolve_model_path(path: str | os.PathLike) -> Path:
     raise PolicyFileError(f"{os.fspath(path)} does not exist")
 
 
-def load_ppo(path: str | os.PathLike):
-    """The SB3 PPO saved at ``path`` (see :func:`resolve_model_path`), on the CPU, without an env.
+def load_sb3_model(path: str | os.PathLike):
+    """The SB3 PPO or SAC model saved at ``path`` (see :func:`resolve_model_path`), on the CPU, without
+    an env; which algorithm it is comes from the zip (:data:`SB3_POLICY_MODULES`).
 
     Raises:
-        PolicyFileError: a missing file, or one that is not a stable-baselines3 PPO zip.
+        PolicyFileError: a missing file, or one that is not a stable-baselines3 PPO or SAC zip.
     """
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.policies import ActorCriticPolicy
+    import stable_baselines3
 
     resolved = resolve_model_path(path)
     shown = os.fspath(path)
+    not_a_model = f"{shown} is not a stable-baselines3 {KNOWN_MODELS} zip"
     try:
         with zipfile.ZipFile(resolved) as archive:
             names = set(archive.namelist())
+            data = json.loads(archive.read("data")) if "data" in names else None
     except (zipfile.BadZipFile, OSError):
-        raise PolicyFileError(f"{shown} is not a stable-baselines3 PPO zip (not a zip file)") from None
-    if not {"data", "policy.pth"} <= names:
-        raise PolicyFileError(
-            f"{shown} is not a stable-baselines3 PPO zip (no 'data' and 'policy.pth' in it)"
-        )
+        raise PolicyFileError(f"{not_a_model} (not a zip file)") from None
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise PolicyFileError(f"{not_a_model} (its 'data' is not JSON)") from None
+    if data is None or "policy.pth" not in names:
+        raise PolicyFileError(f"{not_a_model} (no 'data' and 'policy.pth' in it)")
+    policy_module = (data.get("policy_class") or {}).get("__module__") if isinstance(data, dict) else None
+    if policy_module not in SB3_POLICY_MODULES:
+        raise PolicyFileError(f"{not_a_model} (its policy class comes from {policy_module!r})")
+    algorithm = getattr(stable_baselines3, SB3_POLICY_MODULES[policy_module])
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # e.g. SB3's version-mismatch notes
-            model = PPO.load(resolved, device="cpu")
+            return algorithm.load(resolved, device="cpu")
     except Exception as error:  # whatever SB3 or cloudpickle raise on a foreign zip
         raise PolicyFileError(
-            f"{shown} is not a loadable stable-baselines3 PPO zip ({type(error).__name__}: {one_line(error)})"
+            f"{shown} is not a loadable stable-baselines3 {algorithm.__name__} zip "
+            f"({type(error).__name__}: {one_line(error)})"
         ) from None
-    if not isinstance(model.policy, ActorCriticPolicy):
-        raise PolicyFileError(
-            f"{shown} holds a {type(model.policy).__name__}, not an SB3 actor-critic policy"
-        )
-    return model
 
 
 @contextmanager
@@ -147,22 +159,40 @@ def load_policy(path: str | os.PathLike) -> tuple[torch.jit.ScriptModule, dict]:
     return module, json.loads(extra[METADATA_NAME])
 
 
+def checkpoint_companion_path(model_path: str | os.PathLike, kind: str, final_name: str) -> Path:
+    """A file SB3 saves with a model: ``final_name`` beside ``model.zip``, or
+    ``<prefix>_<kind>_<N>_steps.pkl`` beside the checkpoint ``<prefix>_<N>_steps.zip`` (as SB3's
+    ``CheckpointCallback`` names them; the file may not exist).
+
+    Args:
+        model_path: ``model.zip`` or a checkpoint.
+        kind: ``"vecnormalize"`` or ``"replay_buffer"``.
+        final_name: the file's name beside a model that is not a checkpoint.
+    """
+    path = Path(model_path)
+    match = CHECKPOINT_PATTERN.fullmatch(path.name)
+    if match:
+        return path.with_name(f"{match.group(1)}_{kind}_{match.group(2)}_steps.pkl")
+    return path.with_name(final_name)
+
+
 def vecnormalize_path_for(model_path: str | os.PathLike) -> Path:
     """The VecNormalize statistics saved with a model: ``vecnormalize.pkl`` beside ``model.zip``, or
-    ``ppo_vecnormalize_<N>_steps.pkl`` beside the checkpoint ``ppo_<N>_steps.zip`` (may not exist)."""
-    path = Path(model_path)
-    match = re.fullmatch(rf"{CHECKPOINT_PREFIX}_(\d+)_steps\.zip", path.name)
-    if match:
-        return path.with_name(f"{CHECKPOINT_PREFIX}_vecnormalize_{match.group(1)}_steps.pkl")
-    return path.with_name(VECNORMALIZE_NAME)
+    ``<prefix>_vecnormalize_<N>_steps.pkl`` beside the checkpoint ``<prefix>_<N>_steps.zip`` (may not
+    exist)."""
+    return checkpoint_companion_path(model_path, "vecnormalize", VECNORMALIZE_NAME)
 
 
 class DeterministicActor(nn.Module):
-    """obs (B, n_obs) float32 -> clip(action_net(policy_net(features(normalise(obs)))), low, high).
+    """obs (B, n_obs) float32 -> the deterministic action of an SB3 policy, within the action bounds.
+
+    PPO (``ActorCriticPolicy``): ``clip(action_net(policy_net(features(normalise(obs)))), low, high)``.
+    SAC (``SACPolicy``): ``low + (tanh(mu(latent_pi(features(normalise(obs))))) + 1) (high - low) / 2``
+    (SB3's ``unscale_action`` of the squashed mean).
 
     Args:
-        policy: an SB3 ``ActorCriticPolicy`` with a diagonal Gaussian over a Box action space (its
-            layers are copied, so later training does not change this module).
+        policy: an SB3 ``ActorCriticPolicy`` with a diagonal Gaussian, or a ``SACPolicy``, over a Box
+            action space (its layers are copied, so later training does not change this module).
         obs_mean, obs_var: (n_obs,) running statistics of VecNormalize, or None for raw observations.
         clip_obs: the normalised observations are clipped to +-clip_obs.
         epsilon: added to the variance before the square root.
@@ -177,13 +207,9 @@ class DeterministicActor(nn.Module):
         epsilon: float = 1e-8,
     ) -> None:
         super().__init__()
-        if getattr(policy, "use_sde", False) or getattr(policy, "squash_output", False):
-            raise ValueError("gSDE / squashed policies are not supported: export a plain Gaussian MlpPolicy")
         if not isinstance(policy.action_space, spaces.Box):
             raise ValueError(f"only Box action spaces are supported, got {policy.action_space}")
-        self.features = copy.deepcopy(policy.pi_features_extractor)
-        self.policy_net = copy.deepcopy(policy.mlp_extractor.policy_net)
-        self.action_net = copy.deepcopy(policy.action_net)
+        self.mean_net, self.squash = _mean_action_net(policy)
         space = policy.action_space
         self.register_buffer("low", torch.as_tensor(np.asarray(space.low), dtype=torch.float32))
         self.register_buffer("high", torch.as_tensor(np.asarray(space.high), dtype=torch.float32))
@@ -201,8 +227,32 @@ class DeterministicActor(nn.Module):
         if self.normalize:
             scaled = (obs.to(torch.float64) - self.obs_mean) / self.obs_scale
             obs = torch.clamp(scaled, -self.clip_obs, self.clip_obs).to(torch.float32)
-        latent = self.policy_net(self.features(obs))
-        return torch.maximum(torch.minimum(self.action_net(latent), self.high), self.low)
+        mean = self.mean_net(obs)
+        if self.squash:
+            return self.low + 0.5 * (torch.tanh(mean) + 1.0) * (self.high - self.low)
+        return torch.maximum(torch.minimum(mean, self.high), self.low)
+
+
+def _mean_action_net(policy) -> tuple[nn.Sequential, bool]:
+    """Copies of the layers from an observation to the policy's mean action (before the bounds), and
+    whether that mean is squashed by tanh (SAC) rather than clipped (PPO).
+
+    Raises:
+        ValueError: a PPO policy with gSDE or squashing, or a policy of another algorithm.
+    """
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.sac.policies import SACPolicy
+
+    if isinstance(policy, SACPolicy):
+        actor = policy.actor  # with gSDE too: mu then ends in a Hardtanh, as SB3 computes the mean
+        layers = (actor.features_extractor, actor.latent_pi, actor.mu)
+        return nn.Sequential(*(copy.deepcopy(layer) for layer in layers)), True
+    if not isinstance(policy, ActorCriticPolicy):
+        raise ValueError(f"only PPO and SAC policies are supported, got {type(policy).__name__}")
+    if getattr(policy, "use_sde", False) or getattr(policy, "squash_output", False):
+        raise ValueError("gSDE / squashed PPO policies are not supported: export a plain Gaussian MlpPolicy")
+    layers = (policy.pi_features_extractor, policy.mlp_extractor.policy_net, policy.action_net)
+    return nn.Sequential(*(copy.deepcopy(layer) for layer in layers)), False
 
 
 def load_obs_statistics(
@@ -256,10 +306,10 @@ def export_policy(
     out_path: str | os.PathLike,
     vecnormalize_path: str | os.PathLike | None = None,
 ) -> torch.jit.ScriptModule:
-    """Trace the deterministic actor of the PPO model at ``model_path`` and save it to ``out_path``.
+    """Trace the deterministic actor of the PPO or SAC model at ``model_path`` and save it to ``out_path``.
 
     Args:
-        model_path: an SB3 PPO ``.zip`` (or the path without ``.zip``, as SB3 accepts).
+        model_path: an SB3 PPO or SAC ``.zip`` (or the path without ``.zip``, as SB3 accepts).
         out_path: the TorchScript file to write (parent folders are created); written to a temporary
             file beside it and renamed, so a failure leaves no partial file.
         vecnormalize_path: VecNormalize statistics; default :func:`vecnormalize_path_for` the model
@@ -271,9 +321,9 @@ def export_policy(
     Raises:
         PolicyFileError: the model or the statistics are missing (an explicit ``vecnormalize_path``
             must exist) or unreadable.
-        ValueError: the policy is not a plain Gaussian MLP over a Box action space.
+        ValueError: the policy is not a plain Gaussian MLP (PPO) or a SAC actor over a Box action space.
     """
-    model = load_ppo(model_path)
+    model = load_sb3_model(model_path)
     if vecnormalize_path is None:
         vecnormalize_path = vecnormalize_path_for(resolve_model_path(model_path))
     elif not Path(vecnormalize_path).is_file():
@@ -294,7 +344,8 @@ def export_policy(
         "normalizes_observations": bool(actor.normalize),
         "training": _jsonable_metadata(getattr(model, TRAINING_METADATA_ATTRIBUTE, None)),
         "input": "(B, observation_size) float32 raw observations",
-        "output": "(B, action_size) float32 deterministic action (mean, clipped to the bounds)",
+        "output": "(B, action_size) float32 deterministic action within the bounds "
+        + ("(tanh of the mean, scaled)" if actor.squash else "(mean, clipped)"),
     }
     out = Path(out_path)
     created = _missing_parents(out)
@@ -406,7 +457,7 @@ def check_creatable_parent(path: Path, option: str) -> None:
 def build_parser() -> OneLineArgumentParser:
     """The command-line interface (see the module docstring)."""
     p = OneLineArgumentParser(prog="python -m policies.export", description=__doc__.split("\n\n")[0])
-    p.add_argument("--model", required=True, help="an SB3 PPO .zip")
+    p.add_argument("--model", required=True, help="an SB3 PPO or SAC .zip")
     p.add_argument("--out", required=True, help="file to write: DIR/policy.pt (TorchScript), DIR/policy.onnx")
     p.add_argument("--vecnormalize", default=None, help="VecNormalize .pkl (default: the one beside --model)")
     return p
@@ -420,7 +471,7 @@ def main(argv: list[str] | None = None) -> int:
         out = check_output_file(args.out)
         try:
             model_path = resolve_model_path(args.model)
-            model = load_ppo(model_path)  # a foreign file fails here, before anything is written
+            model = load_sb3_model(model_path)  # a foreign file fails here, before anything is written
         except PolicyFileError as error:
             raise PolicyFileError(f"--model {error}") from None
         if out.exists() and out.resolve() == model_path.resolve():

@@ -116,9 +116,18 @@ class BoundingReference:
             raise ConfigError(f"startup_s must be >= 0, got {startup_s}")
         self.plan = plan
         self.t0_s = float(t0_s)
+        self.cycle_t0_s = float(t0_s)
+        """Start of a front stance [s]: the plan's cycle times count from here."""
         self.startup_s = float(startup_s)
         self.nominal_height_m = robot.nominal_height_m
         self.ramp = VelocityRampReference(robot, command, t0_s=t0_s, accel_mps2=accel_mps2)
+
+    def retime(self, plan: BoundingPlan, front_stance_start_s: float) -> None:
+        """Follow a retimed gait: ``plan`` (its stance and swing durations) from now on, its cycle
+        counted from a front stance that starts at ``front_stance_start_s`` [s]. The ramp and the
+        start-up fade keep their start ``t0_s``."""
+        self.plan = plan
+        self.cycle_t0_s = float(front_stance_start_s)
 
     def _fade(self, cycle_times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(n,) envelope in [0, 1] and its rate [1/s] at times since ``t0_s``."""
@@ -134,10 +143,11 @@ class BoundingReference:
         """Plan-driven vertical and pitch reference, ramp-driven planar motion."""
         planar = self.ramp.horizon(t_s, contact, dt_pred_s)
         n = contact.shape[0]
-        cycle_times = t_s - self.t0_s + dt_pred_s * np.arange(n + 1)
+        ahead = dt_pred_s * np.arange(n + 1)
+        cycle_times = t_s - self.cycle_t0_s + ahead
         z, z_dot = self.plan.vertical(cycle_times)
         pitch, pitch_rate = self.plan.pitch(cycle_times)
-        fade, fade_rate = self._fade(cycle_times)
+        fade, fade_rate = self._fade(t_s - self.t0_s + ahead)
         z_dot = fade * z_dot + fade_rate * (z - self.nominal_height_m)
         z = self.nominal_height_m + fade * (z - self.nominal_height_m)
         pitch, pitch_rate = fade * pitch, fade * pitch_rate + fade_rate * pitch

@@ -683,6 +683,15 @@ class LocomotionStack:
         )
         return LocomotionCommand(replace(command.mpc, forces_world=forces), feet, command.reference)
 
+    def _retime_bound_reference(self) -> None:
+        """Keep the bound's reference cycle (pitch, height, pair forces) on the retimed gait: its
+        plan for the new durations, from the front-left leg's stance start."""
+        bound = self._reference.base
+        if isinstance(bound, BoundingReference):
+            params = self._gait.params
+            plan = BoundingPlan.from_timing(params.stance_s, params.swing_s, self.config.robot)
+            bound.retime(plan, self._gait.t0_s + params.offsets[0] * params.period_s)
+
     def in_stance(self, t_s) -> np.ndarray:
         """(4,) bool (or (n, 4) for n times): the legs in stance at ``t_s``."""
         return self.controller.in_stance(t_s)
@@ -715,6 +724,7 @@ class LocomotionStack:
             if timing != self._timing or shifted:
                 params = GaitParams(base.name, timing[0], timing[1], base.offsets)
                 self._gait = self._gait.retimed(params, t_s, shift if shifted else None)
+                self._retime_bound_reference()
                 if isinstance(self.controller.gait, EventBasedGait):
                     self.controller.gait.schedule = self._gait
                 else:

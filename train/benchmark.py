@@ -149,7 +149,9 @@ def draw_conditions(
 _POLICIES: dict = {}
 
 
-def _policy(spec: str, env):
+def _policy(spec, env):
+    if callable(spec):
+        return spec
     if spec == "baseline" or spec.startswith("preset:"):
         zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
         return lambda obs: zero
@@ -160,12 +162,42 @@ def _policy(spec: str, env):
     return _POLICIES[spec]
 
 
-def make_env(task: str, policy: str, conditions: dict, backend: str):
-    """The environment of one episode and its reset options."""
+def policy_action(policy) -> str | None:
+    """The action parameterisation ``policy`` acts in: a callable's ``action_name``, a saved
+    policy's (from the metadata beside it), None for the zero-action policies (the env's default)."""
+    if callable(policy):
+        return getattr(policy, "action_name", None)
+    if policy in ("baseline", "best-preset") or policy.startswith("preset:"):
+        return None
+    from train.policy_io import metadata_path_for
+
+    sidecar = metadata_path_for(Path(policy).with_suffix(".zip"))
+    try:
+        metadata = json.loads(sidecar.read_text())
+    except (OSError, ValueError):
+        return None  # load_policy then refuses a policy that does not fit the default action
+    return metadata.get("action") if isinstance(metadata, dict) else None
+
+
+def make_env(
+    task: str, conditions: dict, backend: str, action: str | None = None, motion: str | None = None, **kwargs
+):
+    """The environment of one episode of ``task`` under ``conditions``, and its reset options.
+
+    Args:
+        task: a key of :data:`BENCHMARKS`.
+        conditions: what :func:`draw_conditions` drew.
+        backend: "pybullet" or "srb".
+        action: the action parameterisation (velocity tasks; None: the env's default).
+        motion: the gait preset (velocity tasks; None: the env's default gait).
+        **kwargs: further arguments of ``gymnasium.make`` (e.g. ``max_episode_steps``).
+    """
     import envs  # noqa: F401, F811 - the ids, also in a worker that unpickled this function by value
 
     benchmark = BENCHMARKS[task]
     kwargs = {
+        "max_episode_steps": None,
+        **kwargs,
         "backend": backend,
         "mass_scale": conditions.get("mass_scale", 1.0),
         "friction": conditions.get("friction", 1.0),
@@ -181,8 +213,10 @@ def make_env(task: str, policy: str, conditions: dict, backend: str):
         )
         if benchmark.accel_mps2 is not None:
             kwargs["ramp_accel_mps2"] = benchmark.accel_mps2
-        if policy.startswith("preset:"):
-            kwargs["motion"] = policy.split(":", 1)[1]
+        if action is not None:
+            kwargs["action"] = action
+        if motion is not None:
+            kwargs["motion"] = motion
         if "pushes" in conditions:
             kwargs["push"] = PushSequence(
                 tuple(
@@ -198,14 +232,17 @@ def make_env(task: str, policy: str, conditions: dict, backend: str):
                     for p in conditions["pushes"]
                 )
             )
-    return gymnasium.make(benchmark.env_id, max_episode_steps=None, **kwargs), options
+    return gymnasium.make(benchmark.env_id, **kwargs), options
 
 
 def run_episode(
-    task: str, policy: str, seed: int, episode: int, conditions: dict, backend: str, seconds: float
+    task: str, policy, seed: int, episode: int, conditions: dict, backend: str, seconds: float
 ) -> dict:
-    """One episode's measures (see the module docstring)."""
-    env, options = make_env(task, policy, conditions, backend)
+    """One episode's measures (see the module docstring). ``policy``: a ``--policy`` string, or a
+    callable observation -> action with an optional ``action_name`` (its parameterisation). A fall
+    also records ``fell_at_s``, the time of the fall [s]."""
+    motion = policy.split(":", 1)[1] if isinstance(policy, str) and policy.startswith("preset:") else None
+    env, options = make_env(task, conditions, backend, policy_action(policy), motion)
     try:
         act = _policy(policy, env)
         obs, _ = env.reset(seed=episode_seed(seed, episode), options=options or None)
@@ -235,6 +272,8 @@ def run_episode(
             result["survived"] = result["success"]
         else:
             result["survived"] = not terminated
+            if terminated:
+                result["fell_at_s"] = float(info["t"])
         result["mean_vel_error_mps"] = float(np.mean(errors)) if errors else math.nan
         work = getattr(unwrapped.plant, "motor_work_J", None)
         mass = PANTHER.mass_kg * conditions.get("mass_scale", 1.0)

@@ -1,4 +1,4 @@
-"""Load a trained PPO policy for an environment, refusing one that was trained for something else.
+"""Load a trained PPO or SAC policy for an environment, refusing one that was trained for something else.
 
 ::
 
@@ -7,10 +7,11 @@
     policy = load_policy("runs/ppo-trot/model.zip", env)  # obs -> deterministic action
     action = policy(obs)
 
-**What a saved model carries.** :mod:`train.ppo` stores, with every model it saves (``model.zip``
-and the checkpoints), the metadata of :func:`policy_metadata`: the env id, task, backend, action
-parameterisation name (``env.unwrapped.action.name``, see :mod:`policies.actions`) and the
-observation / action space shapes. They live in the SB3 zip (the model attribute
+**What a saved model carries.** ``python -m train`` (:mod:`train.run`) stores, with every model it
+saves (``model.zip`` and the checkpoints), the metadata of :func:`policy_metadata`: the env id,
+task, backend, action parameterisation name (``env.unwrapped.action.name``, see
+:mod:`policies.actions`) and the observation / action space shapes, and the algorithm
+(``algorithm``: ``ppo`` or ``sac``). They live in the SB3 zip (the model attribute
 :data:`policies.export.TRAINING_METADATA_ATTRIBUTE`, in the zip's ``data``) and, for ``model.zip``,
 in the sidecar ``model.meta.json`` (:func:`metadata_path_for`) for people and tools without SB3.
 
@@ -24,10 +25,10 @@ in the sidecar ``model.meta.json`` (:func:`metadata_path_for`) for people and to
 
 The backend is *not* checked: training on the fast ``srb`` plant and evaluating on ``pybullet`` is
 the intended use. Observation statistics (``vecnormalize.pkl`` beside ``model.zip``, or
-``ppo_vecnormalize_<N>_steps.pkl`` beside a checkpoint, see
+``<algo>_vecnormalize_<N>_steps.pkl`` beside a checkpoint, see
 :func:`policies.export.vecnormalize_path_for`) are applied when they normalise observations.
 
-Errors are one-line ``ValueError`` s: :class:`PolicyFileError` (missing file, not an SB3 PPO zip,
+Errors are one-line ``ValueError`` s: :class:`PolicyFileError` (missing file, not an SB3 PPO or SAC zip,
 unreadable metadata or statistics) and :class:`PolicyMismatchError` (trained for another env or
 action parameterisation, or other spaces). Both derive from :class:`rfmpc.errors.ConfigError`.
 """
@@ -48,7 +49,7 @@ from policies.export import (
     TRAINING_METADATA_ATTRIBUTE,
     PolicyFileError,
     load_obs_statistics,
-    load_ppo,
+    load_sb3_model,
     resolve_model_path,
     vecnormalize_path_for,
 )
@@ -117,12 +118,13 @@ def write_metadata(model_path: str | os.PathLike, metadata: dict[str, Any]) -> P
 
 
 def load_model(path: str | os.PathLike):
-    """The SB3 PPO at ``path`` (``.zip`` optional, as in SB3) on the CPU.
+    """The SB3 PPO or SAC at ``path`` (``.zip`` optional, as in SB3) on the CPU, the algorithm read
+    from the zip (:func:`policies.export.load_sb3_model`).
 
     Raises:
-        PolicyFileError: missing, or not a stable-baselines3 PPO zip; the message names ``path``.
+        PolicyFileError: missing, or not a stable-baselines3 PPO or SAC zip; the message names ``path``.
     """
-    return load_ppo(path)
+    return load_sb3_model(path)
 
 
 def read_metadata(model, model_path: str | os.PathLike) -> dict[str, Any] | None:
@@ -196,25 +198,26 @@ def load_policy(path: str | Path, env: gymnasium.Env) -> Callable[[np.ndarray], 
     """The deterministic policy saved at ``path``, checked against ``env``.
 
     Args:
-        path: an SB3 PPO zip written by :mod:`train.ppo` (``model.zip`` or a checkpoint; the
-            ``.zip`` may be left out, as SB3 allows). VecNormalize statistics beside it are applied
+        path: an SB3 PPO or SAC zip written by ``python -m train`` (``model.zip`` or a checkpoint;
+            the ``.zip`` may be left out, as SB3 allows). VecNormalize statistics beside it are applied
             to the observations when they normalise them.
         env: the environment the policy will act in (its spaces, ``spec.id`` and
             ``unwrapped.action.name`` are compared with the model's).
 
     Returns:
         ``policy(obs) -> action``: raw observation(s) of the env's observation shape (or a batch of
-        them) to the deterministic action (the Gaussian mean, clipped to the action bounds as
-        ``model.predict(obs, deterministic=True)`` does), a float32 ndarray of the action shape.
+        them) to the deterministic action as ``model.predict(obs, deterministic=True)`` gives it
+        (PPO: the Gaussian mean clipped to the action bounds; SAC: the tanh of the mean, scaled to
+        them), a float32 ndarray of the action shape.
 
     Raises:
-        PolicyFileError: ``path`` is missing, not a stable-baselines3 PPO zip, or its metadata or
+        PolicyFileError: ``path`` is missing, not a stable-baselines3 PPO or SAC zip, or its metadata or
             statistics are unreadable.
         PolicyMismatchError: the model was trained for other spaces, another env id or another
             action parameterisation.
     """
     model_path = resolve_model_path(path)
-    model = load_ppo(path)
+    model = load_sb3_model(path)
     source = f"policy {os.fspath(path)}"
     check_policy_matches(model, read_metadata(model, model_path), env, source)
     n_obs = int(np.prod(model.observation_space.shape))

@@ -71,7 +71,9 @@ def test_check_env_passes_with_the_gait_timing_action(backend):
 
 
 def test_an_unknown_or_malformed_parameterisation_is_refused():
-    assert set(ACTIONS) == {"gait_footholds_body", "gait_timing", "residual", "flip_reference"}
+    assert set(ACTIONS) == {
+        "gait_footholds_body", "gait_timing", "gait_preset_footholds_body", "residual", "flip_reference"
+    }  # fmt: skip
     assert isinstance(action_parameterization("gait_timing"), GaitTimingAction)
     custom = GaitFootholdBodyAction()
     assert action_parameterization(custom) is custom
@@ -105,3 +107,64 @@ def test_the_residual_action_is_the_baseline_at_zero_and_bounded_otherwise(backe
     finally:
         zero.close()
         plain.close()
+
+
+def _states(env, action, steps=40):
+    obs, _ = env.reset(seed=3)
+    trace = []
+    for _ in range(steps):
+        obs, _, terminated, _, _ = env.step(action)
+        trace.append(obs[:51])
+        if terminated:
+            break
+    return np.array(trace)
+
+
+@pytest.mark.parametrize(("entry", "preset"), [(0.5, "running_trot"), (0.9, "bound")])
+def test_a_gait_preset_chosen_at_the_first_decision_is_that_preset_exactly(entry, preset):
+    choosing = gymnasium.make(
+        "Panther/Trot-v0", backend="srb", action="gait_preset_footholds_body", command=(1.0, 0, 0)
+    )
+    made = gymnasium.make("Panther/Trot-v0", backend="srb", motion=preset, command=(1.0, 0, 0))
+    action = np.zeros(18, dtype=np.float32)
+    action[0] = entry
+    chosen = _states(choosing, action)
+    assert choosing.unwrapped.stack_config.gait.name == made.unwrapped.stack_config.gait.name
+    np.testing.assert_array_equal(chosen, _states(made, np.zeros(17, dtype=np.float32)))
+    own = _states(choosing, np.zeros(18, dtype=np.float32))  # the next episode: back to the env's gait
+    default = gymnasium.make("Panther/Trot-v0", backend="srb", command=(1.0, 0, 0))
+    np.testing.assert_array_equal(own, _states(default, np.zeros(17, dtype=np.float32)))
+
+
+def test_the_gait_preset_entry_is_read_at_the_first_decision_only():
+    env = gymnasium.make("Panther/Trot-v0", backend="srb", action="gait_preset_footholds_body")
+    env.reset(seed=0)
+    action = np.zeros(18, dtype=np.float32)
+    env.step(action)
+    action[0] = 1.0
+    env.step(action)
+    assert env.unwrapped.stack_config.gait.name == "walking_trot"
+
+
+def test_a_gait_preset_action_is_refused_on_a_task_without_a_velocity_command():
+    with pytest.raises(ValueError, match="velocity task"):
+        gymnasium.make("Panther/Pose-v0", backend="srb", action="gait_preset_footholds_body")
+
+
+@pytest.mark.parametrize("scale", [0.3, -0.3])
+def test_a_retimed_bound_keeps_its_reference_cycle_on_the_new_timing(scale):
+    env = gymnasium.make("Panther/Trot-v0", backend="srb", motion="bound", command=(1.0, 0.0, 0.0))
+    env.reset(seed=0)
+    action = np.zeros(17, dtype=np.float32)
+    action[:2] = scale  # stance and swing 30 % longer or shorter
+    for _ in range(250):  # 10 s
+        _, _, terminated, _, info = env.step(action)
+        assert not terminated, f"the retimed bound fell at {info['t']} s"
+    stack = env.unwrapped.stack
+    bound = stack._reference.base
+    assert bound.plan.stance_s == pytest.approx(0.1 * (1 + 0.3 * scale))
+    times = info["t"] + np.linspace(0.0, 0.5, 101)
+    pair = bound.plan.stance_pair(times - bound.cycle_t0_s)
+    stance = stack.gait.in_stance(times)
+    np.testing.assert_array_equal(pair == 0, stance[:, 0])  # the plan loads the front pair in its stance
+    np.testing.assert_array_equal(pair == 1, stance[:, 2])

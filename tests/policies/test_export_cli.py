@@ -49,7 +49,7 @@ def test_missing_or_foreign_model(tmp_path, capsys, monkeypatch):
     )
     Path("notes.zip").write_text("not a zip\n")
     line = exit_2(main, PROG, ["--model", "notes.zip", *out], capsys)
-    assert line.endswith("--model notes.zip is not a stable-baselines3 PPO zip (not a zip file)")
+    assert line.endswith("--model notes.zip is not a stable-baselines3 PPO or SAC zip (not a zip file)")
     with zipfile.ZipFile("other.zip", "w") as archive:
         archive.writestr("readme.txt", "hello")
     assert "no 'data' and 'policy.pth'" in exit_2(main, PROG, ["--model", "other.zip", *out], capsys)

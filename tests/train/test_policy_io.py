@@ -40,6 +40,8 @@ def run_dir(tmp_path_factory):
         str(out),
         "--verbose",
         "0",
+        "--eval-episodes",
+        "1",
     ]
     assert main(argv) == 0
     return out
@@ -104,7 +106,7 @@ def test_missing_and_foreign_files(run_dir, tmp_path, make):
     assert str(info.value) == f"{tmp_path / 'missing.zip'} does not exist"
     text = tmp_path / "notes.zip"
     text.write_text("not a zip\n")
-    with pytest.raises(PolicyFileError, match="is not a stable-baselines3 PPO zip"):
+    with pytest.raises(PolicyFileError, match="is not a stable-baselines3 PPO or SAC zip"):
         load_policy(text, env)
     with pytest.raises(PolicyFileError, match="is a directory"):
         load_policy(run_dir, env)

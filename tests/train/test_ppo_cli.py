@@ -1,5 +1,6 @@
-"""``python -m train.ppo`` at its edges: bad input exits 2 with one line on stderr and creates nothing;
-budgets that are not whole rollouts warn; saved models carry their training metadata."""
+"""``python -m train.ppo`` (the alias of ``python -m train ppo``) at its edges: bad input exits 2 with
+one line on stderr and creates nothing; budgets that are not whole rollouts warn; saved models carry
+their training metadata."""
 
 import contextlib
 import io
@@ -22,7 +23,8 @@ torch.set_num_threads(1)
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 PROG = "python -m train.ppo"
-TINY = ["--n-steps", "64", "--batch-size", "32", "--checkpoint-every", "0", "--verbose", "0"]
+SHORT_EVAL = ["--eval-episodes", "1", "--eval-every", "0"]  # one held-out episode, of the final model only
+TINY = ["--n-steps", "64", "--batch-size", "32", "--checkpoint-every", "0", "--verbose", "0", *SHORT_EVAL]
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +34,7 @@ def run(tmp_path_factory):
     argv = ["--timesteps", "100", "--n-steps", "64", "--batch-size", "32", "--checkpoint-every", "64"]
     stderr, stdout = io.StringIO(), io.StringIO()
     with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(stdout):
-        assert main([*argv, "--seed", "1", "--out", str(out), "--verbose", "0"]) == 0
+        assert main([*argv, *SHORT_EVAL, "--seed", "1", "--out", str(out), "--verbose", "0"]) == 0
     return {"out": out, "stderr": stderr.getvalue(), "stdout": stdout.getvalue()}
 
 
@@ -45,14 +47,14 @@ def run(tmp_path_factory):
         (["--timesteps", "63"], "less than one PPO rollout of 64 steps (--n-steps 64 x --n-envs 1)"),
         (["--timesteps", "100", "--n-steps", "1024"], "lower --n-steps or raise --timesteps"),
         (["--env", "Unknown/Env-v0"], "--env must be one of Panther/Backflip-v0, Panther/Balance-v0"),
-        (["--backend", "mujoco"], "--backend: invalid choice"),
+        (["--backend", "mujoco"], "--backend: must be one of srb, pybullet, got 'mujoco'"),
         (["--seed", "-3"], "--seed: must be an integer in [0, 4294967295], got -3"),
         (["--seed", str(2**32)], "--seed: must be an integer in [0, 4294967295]"),
-        (["--seed", str(2**32 - 1), "--n-envs", "2"], "--seed 4294967295 + --n-envs 2 - 1 exceeds"),
+        (["--seed", str(2**32 - 1), "--n-envs", "2"], "seed 4294967295 + n_envs 2 - 1 exceeds"),
         (["--n-envs", "0"], "--n-envs: must be an integer >= 1, got 0"),
         (["--n-steps", "1"], "--n-steps: must be an integer >= 2, got 1"),
         (["--batch-size", "1"], "--batch-size: must be an integer >= 2, got 1"),
-        (["--batch-size", "48"], "--batch-size 48 must divide --n-steps x --n-envs = 64 x 1 = 64"),
+        (["--batch-size", "48"], "batch_size 48 must divide n_steps x n_envs = 64 x 1 = 64"),
         (["--learning-rate", "0"], "--learning-rate: must be a number in (0, 1], got 0"),
         (["--learning-rate=-1e-3"], "--learning-rate: must be a number in (0, 1]"),
         (["--learning-rate", "nan"], "--learning-rate: must be a number in (0, 1], got nan"),
@@ -60,7 +62,14 @@ def run(tmp_path_factory):
         (["--checkpoint-every", "-1"], "--checkpoint-every: must be an integer >= 0, got -1"),
         (["--log-std-init", "inf"], "--log-std-init: must be a number in [-10, 2], got inf"),
         (["--log-std-init", "5"], "--log-std-init: must be a number in [-10, 2], got 5"),
-        (["--verbose", "2"], "--verbose: invalid choice"),
+        (["--verbose", "2"], "--verbose: must be one of 0, 1, got '2'"),
+        (["--buffer-size", "1000"], "buffer_size is a hyperparameter of sac, not of ppo"),
+        (["--ent-coef", "auto"], "ent_coef 'auto' is SAC's learned coefficient; ppo takes a number"),
+        (["--eval-episodes", "0"], "--eval-episodes: must be an integer >= 1, got 0"),
+        (["--net-arch", "64,x"], "--net-arch: must be layer sizes >= 1 such as 64,64, got '64,x'"),
+        (["--env-kwargs", "[1]"], "--env-kwargs: must be a JSON object, got '[1]'"),
+        (["--env-kwargs", '{"speed": 3}'], "--env Panther/Trot-v0 --backend srb: "),
+        (["--ray", "local", "--vec-env", "subproc"], "--ray runs the copies as Ray actors"),
         (["--resume", "missing.zip"], "--resume missing.zip does not exist"),
     ],
     ids=lambda v: " ".join(v) if isinstance(v, list) else None,
@@ -97,7 +106,7 @@ def test_resume_refuses_foreign_files_and_other_envs(run, tmp_path, capsys):
     out = tmp_path / "resumed"
     base = ["--timesteps", "256", *TINY, "--out", str(out)]
     line = exit_2(main, PROG, [*base, "--resume", str(text)], capsys)
-    assert f"--resume {text} is not a stable-baselines3 PPO zip" in line
+    assert f"--resume {text} is not a stable-baselines3 PPO or SAC zip" in line
     model = str(run["out"] / MODEL_NAME)
     line = exit_2(main, PROG, [*base, "--resume", model, "--env", "Panther/Pose-v0"], capsys)
     assert line.endswith(f"--resume {model} was trained on Panther/Trot-v0, not Panther/Pose-v0")
@@ -133,6 +142,7 @@ def test_saved_models_carry_their_training_metadata(run):
         "action": "gait_footholds_body",
         "observation_shape": [68],
         "action_shape": [17],
+        "algorithm": "ppo",
     }
     model_path = run["out"] / MODEL_NAME
     assert json.loads(metadata_path_for(model_path).read_text()) == expected

@@ -1,7 +1,7 @@
 """SB3 smoke training: PPO learns for a few thousand steps on Panther/Trot-v0 (srb backend).
 
-What "learns" means here, with the numbers measured on seeds 0-5 (3072 steps, defaults of
-:class:`train.ppo.PPOConfig` but rollouts of 512 steps; evaluation seed 100, deterministic actions):
+What "learns" means here, with the numbers measured on seeds 0-5 (3072 steps, the PPO defaults of
+:class:`train.config.TrainConfig` but rollouts of 512 steps; evaluation seed 100, deterministic actions):
 
 * **The critic fits the returns**: the value loss of the last PPO update is below 0.6 of the first
   update's (the untrained critic outputs ~0 against normalised returns of O(1)). Measured ratio
@@ -24,24 +24,18 @@ import json
 import math
 from pathlib import Path
 
+import gymnasium
 import numpy as np
 import pytest
 from stable_baselines3 import PPO
 
-from train.ppo import (
-    MODEL_NAME,
-    SUMMARY_NAME,
-    PPOConfig,
-    build_model,
-    main,
-    make_vec_env,
-    rollout_returns,
-    train,
-)
+from train.heldout import model_actor, run_episodes
+from train.ppo import MODEL_NAME, SUMMARY_NAME, PPOConfig, build_model, main, make_vec_env, train
 
 SMOKE_STEPS = 3072
 EVAL_SEEDS = (100,)
 EPISODE_STEPS = 250
+SHORT_EVAL = ["--eval-episodes", "1", "--eval-every", "0"]  # one held-out episode, of the final model only
 
 
 def smoke_config(seed: int, out_dir) -> PPOConfig:
@@ -54,7 +48,18 @@ def smoke_config(seed: int, out_dir) -> PPOConfig:
         out_dir=str(out_dir),
         n_steps=512,
         checkpoint_every=1024,
+        eval_every=0,
+        eval_episodes=1,
     )
+
+
+def rollout_returns(model, config: PPOConfig) -> list[tuple[float, int]]:
+    """Return and length of the deterministic policy's episode on each of :data:`EVAL_SEEDS`."""
+    env = gymnasium.make(config.env_id, backend=config.backend)
+    try:
+        return [(e.total, e.length) for e in run_episodes(env, model_actor(model), list(EVAL_SEEDS))]
+    finally:
+        env.close()
 
 
 def progress_rows(out_dir) -> list[dict[str, float]]:
@@ -73,10 +78,10 @@ def smoke_run(seed: int, out_dir) -> dict:
     config = smoke_config(seed, out_dir)
     venv = make_vec_env(config, monitor_dir=None)
     untrained = build_model(config, venv)  # the same seed: the initial weights of the run below
-    before = rollout_returns(untrained, config.env_id, config.backend, EVAL_SEEDS)
+    before = rollout_returns(untrained, config)
     venv.close()
     model = train(config)
-    after = rollout_returns(model, config.env_id, config.backend, EVAL_SEEDS)
+    after = rollout_returns(model, config)
     return {
         "model": model,
         "config": config,
@@ -115,8 +120,8 @@ def test_smoke_training_writes_the_run(smoke):
     assert summary["timesteps"] == SMOKE_STEPS and summary["timesteps_this_run"] == SMOKE_STEPS
     assert summary["steps_per_s"] > 0 and summary["rollout_steps_per_s"] >= summary["steps_per_s"]
     assert summary["episodes"] > 10 and math.isfinite(summary["mean_return_last"])
-    assert set(summary["versions"]) >= {"torch", "stable_baselines3", "gymnasium"}
-    assert summary["config"]["log_std_init"] == -1.0 and summary["ppo"]["n_steps"] == 512
+    assert set(summary["versions"]) >= {"python", "torch", "stable-baselines3", "gymnasium"}
+    assert summary["config"]["log_std_init"] == -1.0 and summary["config"]["n_steps"] == 512
     for steps in (1024, 2048, 3072):
         assert Path(f"{out}/checkpoints/ppo_{steps}_steps.zip").exists()
         assert Path(f"{out}/checkpoints/ppo_vecnormalize_{steps}_steps.pkl").exists()
@@ -166,7 +171,7 @@ def test_same_seed_same_model_and_resume_continues(tmp_path):
     # 320 steps: one 250-step episode ends in the first run; the resumed run (a fresh episode) has 256
     tiny = ["--timesteps", "320", "--n-steps", "64", "--batch-size", "32", "--checkpoint-every", "64"]
     for name in ("a", "b"):
-        assert main([*tiny, "--seed", "5", "--out", str(tmp_path / name), "--verbose", "0"]) == 0
+        assert main([*tiny, *SHORT_EVAL, "--seed", "5", "--out", str(tmp_path / name), "--verbose", "0"]) == 0
     a = PPO.load(tmp_path / "a" / MODEL_NAME, device="cpu").policy.state_dict()
     b = PPO.load(tmp_path / "b" / MODEL_NAME, device="cpu").policy.state_dict()
     assert all(np.array_equal(a[k].numpy(), b[k].numpy()) for k in a)
@@ -174,7 +179,7 @@ def test_same_seed_same_model_and_resume_continues(tmp_path):
     assert len(rows_before) > 2  # header lines and episodes
     resume = str(tmp_path / "a" / "checkpoints" / "ppo_320_steps.zip")
     args = ["--timesteps", "576", "--n-steps", "64", "--batch-size", "32", "--checkpoint-every", "0"]
-    assert main([*args, "--resume", resume, "--out", str(tmp_path / "a"), "--verbose", "0"]) == 0
+    assert main([*args, *SHORT_EVAL, "--resume", resume, "--out", str(tmp_path / "a"), "--verbose", "0"]) == 0
     summary = json.loads((tmp_path / "a" / SUMMARY_NAME).read_text())
     assert summary["timesteps"] == 576 and summary["timesteps_this_run"] == 256
     rows_after = (tmp_path / "a" / "monitor" / "0.monitor.csv").read_text().splitlines()
@@ -184,15 +189,23 @@ def test_same_seed_same_model_and_resume_continues(tmp_path):
 
 
 def test_config_rejects_minibatches_that_do_not_divide_the_rollout():
-    with pytest.raises(ValueError, match="multiple of batch_size"):
+    with pytest.raises(ValueError, match=r"batch_size 64 must divide n_steps x n_envs = 100 x 1 = 100"):
         PPOConfig(n_steps=100, batch_size=64)
 
 
 def test_two_env_copies_write_a_monitor_file_each(tmp_path):
-    config = PPOConfig(total_timesteps=128, n_envs=2, n_steps=32, batch_size=32, out_dir=str(tmp_path))
+    config = PPOConfig(
+        total_timesteps=128,
+        n_envs=2,
+        n_steps=32,
+        batch_size=32,
+        out_dir=str(tmp_path),
+        eval_episodes=1,
+        eval_every=0,
+    )
     model = train(config)
     assert model.n_envs == 2 and model.num_timesteps == 128
     for rank in (0, 1):
         assert (tmp_path / "monitor" / f"{rank}.monitor.csv").exists()
     summary = json.loads((tmp_path / SUMMARY_NAME).read_text())
-    assert summary["ppo"]["n_envs"] == 2 and summary["timesteps"] == 128
+    assert summary["config"]["n_envs"] == 2 and summary["timesteps"] == 128
