@@ -27,7 +27,8 @@ Policies: ``baseline`` (the zero action: the env's default gait, pure RF-MPC); `
 a calibration run found best: every preset runs ``--calibration-episodes`` episodes on the
 disjoint seed S + :data:`CALIBRATION_SEED_OFFSET`; each episode then takes the preset with the
 highest survival, then the lowest cost of transport, over the five calibration episodes nearest to
-its conditions, each condition scaled by its range); a path to a policy trained by ``train.ppo``.
+its conditions, each condition scaled by its range); ``pretrained:NAME`` (a policy shipped in
+:mod:`policies.pretrained`); a path to a policy trained by ``python -m train``.
 
 Measures per episode: ``survived`` (no fall, or for the backflip its ``success``, the landing),
 ``mean_vel_error_mps`` (the mean |v_xy - v_cmd| of the true body, sampled every decision, after the
@@ -55,7 +56,9 @@ import numpy as np
 
 import envs  # noqa: F401 - registers the Panther ids
 from envs.disturbance import Push, PushSequence
+from policies.pretrained import PRETRAINED_PREFIX, resolve_policy
 from rfmpc.cli_args import finite_float, int_at_least, seed_int
+from rfmpc.errors import ConfigError
 from rfmpc.robot import GRAVITY_MPS2, PANTHER
 from rfmpc.so3 import rot_z
 
@@ -169,14 +172,9 @@ def policy_action(policy) -> str | None:
         return getattr(policy, "action_name", None)
     if policy in ("baseline", "best-preset") or policy.startswith("preset:"):
         return None
-    from train.policy_io import metadata_path_for
+    from train.policy_io import trained_action
 
-    sidecar = metadata_path_for(Path(policy).with_suffix(".zip"))
-    try:
-        metadata = json.loads(sidecar.read_text())
-    except (OSError, ValueError):
-        return None  # load_policy then refuses a policy that does not fit the default action
-    return metadata.get("action") if isinstance(metadata, dict) else None
+    return trained_action(policy)
 
 
 def make_env(
@@ -414,7 +412,11 @@ def _jsonable(value):
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train.benchmark", description=__doc__.split("\n\n")[0])
     p.add_argument("task", choices=sorted(BENCHMARKS), help="the benchmark")
-    p.add_argument("--policy", default="baseline", help="baseline, preset:NAME, best-preset or a policy zip")
+    p.add_argument(
+        "--policy",
+        default="baseline",
+        help="baseline, preset:NAME, best-preset, pretrained:NAME or a policy zip",
+    )
     p.add_argument("--episodes", type=int_at_least(1), default=100, help="episodes (default 100)")
     p.add_argument("--seed", type=seed_int, default=0, help="benchmark seed (draws and resets)")
     p.add_argument("--out", type=Path, required=True, help="output folder (created)")
@@ -473,10 +475,20 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             )
     elif args.policy == "best-preset" and not velocity:
         parser.error("--policy best-preset needs a velocity task")
+    elif args.policy.startswith(PRETRAINED_PREFIX):
+        try:
+            args.policy_spec = resolve_policy(args.policy)
+        except ConfigError as error:
+            parser.error(f"--policy {args.policy}: {error}")
     elif (
         args.policy not in ("baseline", "best-preset") and not Path(args.policy).with_suffix(".zip").exists()
     ):
-        parser.error(f"--policy {args.policy!r}: no such file (baseline, preset:NAME, best-preset or a zip)")
+        parser.error(
+            f"--policy {args.policy!r}: no such file "
+            "(baseline, preset:NAME, best-preset, pretrained:NAME or a zip)"
+        )
+    if not hasattr(args, "policy_spec"):
+        args.policy_spec = args.policy
     if args.seconds is not None and not 0.0 < args.seconds <= 60.0:
         parser.error(f"--seconds must be in (0, 60], got {args.seconds:g}")
     if args.out.exists() and not args.out.is_dir():
@@ -491,7 +503,7 @@ def main(argv: list[str] | None = None) -> dict:
     seconds = benchmark.seconds if args.seconds is None else args.seconds
     started = time.perf_counter()
     conditions = [draw_conditions(benchmark, args.ranges, args.seed, k) for k in range(args.episodes)]
-    policies = [args.policy] * args.episodes
+    policies = [args.policy_spec] * args.episodes
     calibration_summary = None
     if args.policy == "best-preset":
         count = args.calibration_episodes or args.episodes

@@ -6,7 +6,8 @@
         [--resume CKPT] [--backend srb|pybullet] [--vec-env dummy|subproc|ray] [--ray auto|local|ADDRESS]
         [--eval-every N] [--eval-episodes M] [--checkpoint-every N] [--<any TrainConfig field> VALUE]
 
-``ALGO`` is a key of :data:`train.algorithms.ALGORITHMS` (``ppo``, ``sac``). Every
+``ALGO`` is a key of :data:`train.algorithms.ALGORITHMS` (``ppo``, ``sac``); ``python -m train es``
+runs the evolution strategy of :mod:`train.es` instead, with its own options. Every
 :class:`train.config.TrainConfig` field has an option (``learning_rate`` is ``--learning-rate``,
 booleans take ``--x`` / ``--no-x``; the table is in ``docs/training.md``). ``--config FILE`` reads
 fields from a JSON or TOML file; the options given on the command line override it, and the

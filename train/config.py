@@ -34,6 +34,8 @@ from rfmpc.cli_args import MAX_SEED, float_in, int_at_least, seed_int
 from rfmpc.errors import ConfigError
 
 DEFAULT_ENV_ID = "Panther/Trot-v0"
+BENCHMARK_TASKS = ("speed-sweep", "disturbances", "backflip")
+"""The tasks of ``train.benchmark`` a run may train on (``conditions``)."""
 BACKENDS = ("srb", "pybullet")
 VEC_ENVS = ("dummy", "subproc", "ray")
 LOG_STD_RANGE = (-10.0, 2.0)
@@ -174,6 +176,11 @@ class TrainConfig:
     """A saved model (``.zip``) to continue from, with its own hyperparameters (and SAC's replay buffer)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict, metadata=_option(parse=json_object))
     """Extra keyword arguments of ``gymnasium.make`` (e.g. ``{"command": [0.3, 0, 0]}``)."""
+    conditions: str | None = field(default=None, metadata=_option(parse=choice(*BENCHMARK_TASKS)))
+    """Train on a benchmark's distribution (``train.benchmark`` TASK): every episode draws its command,
+    friction, mass scale, pushes or stage height (:class:`train.benchmark_env.BenchmarkTrainingEnv`,
+    seeds disjoint from the benchmark's); ``env_id`` must be the task's and ``env_kwargs`` may set
+    only ``action``."""
     eval_every: int | None = field(
         default=None, metadata=_option(parse=int_at_least(0), shown_default="total_timesteps / 10")
     )
@@ -250,11 +257,33 @@ class TrainConfig:
         self._resolve_per_algorithm()
         if self.eval_every is None:
             object.__setattr__(self, "eval_every", max(self.total_timesteps // EVAL_FRACTION, 1))
+        if self.conditions is not None:
+            self._check_conditions()
         if self.seed > MAX_SEED - (self.n_envs - 1):
             raise ConfigError(
                 f"seed {self.seed} + n_envs {self.n_envs} - 1 exceeds {MAX_SEED} "
                 "(env copy i resets with seed + i)"
             )
+
+    def _check_conditions(self) -> None:
+        from train.benchmark import BENCHMARKS
+        from train.benchmark_env import HELD_OUT_SEEDS
+
+        task = BENCHMARKS[self.conditions]
+        if self.env_id != task.env_id:
+            raise ConfigError(f"conditions {self.conditions} runs on {task.env_id}, not env {self.env_id}")
+        if set(self.env_kwargs) - {"action"}:
+            raise ConfigError(
+                f"with conditions, env_kwargs may set only action (the draw sets the rest), got "
+                f"{sorted(self.env_kwargs)}"
+            )
+        training = range(self.seed, self.seed + self.n_envs)
+        evaluation = range(self.seed + 10**6, self.seed + 10**6 + self.eval_episodes)
+        for held in HELD_OUT_SEEDS:
+            if held in training or held in evaluation:
+                raise ConfigError(
+                    f"seed {self.seed}: its training or evaluation seeds include benchmark seed {held}"
+                )
 
     def _resolve_per_algorithm(self) -> None:
         from train.algorithms import ALGORITHMS, per_algorithm_fields  # they build on this module

@@ -27,6 +27,17 @@ def panther_env_ids() -> list[str]:
     return sorted(i for i in gymnasium.registry if i.startswith("Panther/"))
 
 
+def build_env(env_id: str, backend: str, conditions: str | None = None, **env_kwargs: Any) -> gymnasium.Env:
+    """The bare environment of a run: ``gymnasium.make(env_id, backend=..., **env_kwargs)``, or with
+    ``conditions`` (a ``train.benchmark`` task) episodes on that benchmark's draws
+    (:class:`train.benchmark_env.BenchmarkTrainingEnv`, whose seeded resets set the draws)."""
+    if conditions is not None:
+        from train.benchmark_env import BenchmarkTrainingEnv
+
+        return BenchmarkTrainingEnv(conditions, backend, env_kwargs.get("action"))
+    return gymnasium.make(env_id, backend=backend, **env_kwargs)
+
+
 def make_env(
     env_id: str,
     backend: str,
@@ -34,6 +45,8 @@ def make_env(
     monitor_dir: str | os.PathLike | None,
     rank: int = 0,
     append_monitor: bool = False,
+    *,
+    conditions: str | None = None,
     **env_kwargs: Any,
 ) -> gymnasium.Env:
     """One seeded environment, wrapped in SB3's ``Monitor`` (episode return and length per row).
@@ -46,6 +59,7 @@ def make_env(
             statistics in memory only.
         rank: index of this copy in a vectorised env (names the monitor file).
         append_monitor: append to an existing monitor file (resuming) instead of overwriting it.
+        conditions: train on this benchmark task's draws (:func:`build_env`).
         **env_kwargs: further arguments of ``gymnasium.make``.
 
     Returns:
@@ -53,7 +67,7 @@ def make_env(
     """
     import envs  # noqa: F401, F811 - the ids, also in a worker that unpickled this function by value
 
-    env = gymnasium.make(env_id, backend=backend, **env_kwargs)
+    env = build_env(env_id, backend, conditions, **env_kwargs)
     filename = None
     if monitor_dir is not None:
         os.makedirs(monitor_dir, exist_ok=True)
@@ -74,7 +88,17 @@ def make_vec_env(
     ``config.resume``, if any."""
     env_id, backend, kwargs = config.env_id, config.backend, config.env_kwargs
     thunks = [
-        partial(make_env, env_id, backend, config.seed + rank, monitor_dir, rank, append_monitor, **kwargs)
+        partial(
+            make_env,
+            env_id,
+            backend,
+            config.seed + rank,
+            monitor_dir,
+            rank,
+            append_monitor,
+            conditions=config.conditions,
+            **kwargs,
+        )
         for rank in range(config.n_envs)
     ]
     if config.vec_env == "subproc":
@@ -102,8 +126,8 @@ def training_metadata(config: TrainConfig, venv: VecNormalize) -> dict[str, Any]
     if isinstance(base, DummyVecEnv):
         metadata = policy_metadata(base.envs[0], config.env_id)
     else:
-        probe = gymnasium.make(
-            config.env_id, backend=config.backend, disable_env_checker=True, **config.env_kwargs
+        probe = build_env(
+            config.env_id, config.backend, config.conditions, disable_env_checker=True, **config.env_kwargs
         )
         try:
             metadata = policy_metadata(probe, config.env_id)

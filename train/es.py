@@ -3,7 +3,7 @@ CMA-ES on the speed-sweep benchmark's own measures.
 
 ::
 
-    python -m train.es --out DIR [--knots 0.2 0.5 0.8 1.1 1.4 1.6] [--generations 6]
+    python -m train es --out DIR [--knots 0.2 0.5 0.8 1.1 1.4 1.6] [--generations 6]
         [--population 8] [--sigma 0.4] [--seed 0] [--workers K] [--seconds 10]
         [--resume DIR/checkpoint.pkl]
 
@@ -401,9 +401,9 @@ def _plot(out: Path, history: list[dict], knots) -> None:
 
 
 # --- command line ---------------------------------------------------------------------------------
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(prog: str = "python -m train.es") -> argparse.ArgumentParser:
     defaults = ESConfig()
-    p = OneLineArgumentParser(prog="python -m train.es", description=__doc__.split("\n\n")[0])
+    p = OneLineArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument(
         "--knots", type=finite_float, nargs="+", default=list(defaults.knots_mps), help="speeds [m/s]"
@@ -418,8 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+def main(argv: list[str] | None = None, prog: str = "python -m train.es") -> int:
+    """Entry point of ``python -m train.es`` (also ``python -m train es``); returns the exit status."""
+    parser = build_parser(prog)
     args = parser.parse_args(argv)
     if args.resume is not None and not Path(args.resume).is_file():
         parser.error(f"--resume {args.resume}: no such file")

@@ -11,8 +11,10 @@
         [--state-source ground_truth|estimator]
 
 ``--policy baseline`` applies the zero action every step, which is exactly the pure RF-MPC baseline;
-``--policy PATH`` loads a stable-baselines3 PPO zip (:func:`train.policy_io.load_policy`: a policy
-trained for other spaces or another env is refused) and acts deterministically. ``--command`` is
+``--policy PATH`` loads a stable-baselines3 PPO or SAC zip (:func:`train.policy_io.load_policy`: a
+policy trained for other spaces or another env is refused), ``--policy pretrained:NAME`` one shipped
+in :mod:`policies.pretrained`; the environment takes the policy's own action parameterisation
+(from its ``model.meta.json``) and the policy acts deterministically. ``--command`` is
 the task's command: (vx [m/s], vy [m/s], yaw rate [rad/s]) for the trot and the bound,
 (height offset [m], pitch [rad], yaw [rad]) for the pose and balance tasks; commands beyond the
 task's limits are refused. ``--push-N F`` is a **lateral** push, a force of F newtons along world
@@ -50,8 +52,10 @@ import numpy as np
 
 import envs  # noqa: F401 - registers the Panther ids
 from envs.disturbance import Push
+from policies.pretrained import resolve_policy
 from rfmpc import so3
 from rfmpc.cli_args import finite_float, non_negative_float, positive_float, seed_int
+from rfmpc.errors import ConfigError
 from rfmpc.euler import euler_zyx_from_rotation
 from rfmpc.robot import LEG_NAMES
 
@@ -83,7 +87,11 @@ def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module docstring)."""
     p = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.split("\n\n")[0])
     p.add_argument("--env", required=True, help="a registered Panther/* Gymnasium id")
-    p.add_argument("--policy", default="baseline", help="'baseline' (zero action) or a PPO .zip path")
+    p.add_argument(
+        "--policy",
+        default="baseline",
+        help="'baseline' (zero action), pretrained:NAME or a PPO/SAC .zip path",
+    )
     p.add_argument(
         "--seconds", type=positive_float, default=None,
         help="simulated seconds to run (required but for Panther/Backflip-v0: one flip, cut short if given)",
@@ -129,6 +137,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     if args.out.exists() and not args.out.is_dir():
         parser.error(f"--out must be a folder, but {str(args.out)!r} is a file")
     args.parser = parser
+    args.policy_label = args.policy
+    try:
+        args.policy = resolve_policy(args.policy)
+    except ConfigError as error:
+        parser.error(f"--policy {args.policy_label}: {error}")
     if args.env == FLIP_ID:
         given = [flag for flag, name in FLIP_FOREIGN_OPTIONS.items() if getattr(args, name) is not None]
         if given:
@@ -162,6 +175,12 @@ def make_env(args: argparse.Namespace) -> gymnasium.Env:
     Only the options given are passed, so each environment keeps its own defaults.
     """
     kwargs = {"backend": args.backend}
+    if args.env != FLIP_ID and args.policy != "baseline":
+        from train.policy_io import trained_action  # here: a baseline run needs no torch
+
+        action = trained_action(args.policy)
+        if action is not None:
+            kwargs["action"] = action  # the policy's own parameterisation
     for name in ("command", "friction", "mass_scale", "push", "state_source", "contact_detection"):
         if getattr(args, name) is not None:
             kwargs[name] = tuple(args.command) if name == "command" else getattr(args, name)
@@ -529,7 +548,7 @@ def evaluate(argv: list[str] | None = None) -> dict:
             "env": args.env,
             "task": task,
             "backend": args.backend,
-            "policy": args.policy,
+            "policy": args.policy_label,
             "seed": args.seed,
             "seconds_requested": args.seconds,
             "decision_period_s": unwrapped.decision_period_s,

@@ -31,6 +31,7 @@ import numpy as np
 from rfmpc.cli_args import MAX_SEED
 from train.callbacks import Periodic
 from train.config import TrainConfig
+from train.environments import build_env
 
 EVAL_SEED_OFFSET = 10**6
 """Held-out episode ``k`` resets with ``seed + EVAL_SEED_OFFSET + k`` (mod 2**32)."""
@@ -169,9 +170,8 @@ class HeldOutEvaluation(Periodic):
         """Run the held-out episodes now; record, plot and return the row."""
         started = time.perf_counter()
         if self._env is None:
-            self._env = gymnasium.make(
-                self.config.env_id, backend=self.config.backend, **self.config.env_kwargs
-            )
+            c = self.config
+            self._env = build_env(c.env_id, c.backend, c.conditions, **c.env_kwargs)
         act = model_actor(self.model, self.model.get_vec_normalize_env())
         episodes = run_episodes(self._env, act, self.seeds)
         row = summarise(self.model.num_timesteps, episodes, time.perf_counter() - started)

@@ -66,6 +66,7 @@ __all__ = [
     "metadata_path_for",
     "policy_metadata",
     "read_metadata",
+    "trained_action",
     "write_metadata",
 ]
 
@@ -115,6 +116,17 @@ def write_metadata(model_path: str | os.PathLike, metadata: dict[str, Any]) -> P
     path = metadata_path_for(model_path)
     path.write_text(json.dumps(metadata, indent=2) + "\n")
     return path
+
+
+def trained_action(model_path: str | os.PathLike) -> str | None:
+    """The action parameterisation a saved policy was trained with, from the metadata beside it
+    (``model.meta.json``), or None when there is none to read (loading then checks the spaces)."""
+    try:
+        metadata = json.loads(metadata_path_for(Path(model_path).with_suffix(".zip")).read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    action = metadata.get("action") if isinstance(metadata, dict) else None
+    return action if isinstance(action, str) else None
 
 
 def load_model(path: str | os.PathLike):
