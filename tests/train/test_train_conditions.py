@@ -22,8 +22,10 @@ def test_a_run_on_the_disturbance_draws_trains_evaluates_and_benchmarks(tmp_path
     meta = json.loads((out / "model.meta.json").read_text())
     assert meta["env_id"] == "Panther/Trot-v0" and meta["action"] == "residual"
     assert meta["action_shape"] == [24]
-    metrics = benchmark(["disturbances", "--policy", str(out / "model.zip"), "--episodes", "1", "--seed", "5",
-                         "--backend", "srb", "--seconds", "0.5", "--workers", "1", "--out", str(tmp_path / "b")])  # fmt: skip
+    bench = ["disturbances", "--policy", str(out / "model.zip"), "--episodes", "1", "--seed", "5",
+             "--backend", "srb", "--seconds", "0.5", "--workers", "1"]  # fmt: skip
+    bench += ["--out", str(tmp_path / "b")]
+    metrics = benchmark(bench)
     assert metrics["episodes"] == 1 and len(metrics["per_episode"]) == 1
 
 
@@ -38,7 +40,8 @@ def test_a_run_on_the_disturbance_draws_trains_evaluates_and_benchmarks(tmp_path
 )
 def test_careless_combinations_exit_2_with_one_line(extra, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as error:
-        main(["ppo", "--conditions", "disturbances", "--timesteps", "2048", "--out", str(tmp_path / "x"), *extra])
+        out = str(tmp_path / "x")
+        main(["ppo", "--conditions", "disturbances", "--timesteps", "2048", "--out", out, *extra])
     assert error.value.code == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
