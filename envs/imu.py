@@ -45,32 +45,34 @@ class SimulatedImu:
         self._gyro_bias, self._accel_bias = self.gyro_bias.tolist(), self.accel_bias.tolist()
         n = self.noise
         self._scale = np.repeat([n.attitude_noise, n.gyro_noise, n.accel_noise], 3)
-        self._block = np.empty((0, 9))
+        self._block: list[list[float]] = []
         self._next = 0
 
-    def _white_noise(self) -> np.ndarray:
-        """(9,) attitude [rad], gyro [rad/s] and accelerometer [m/s^2] noise of one reading."""
+    def _white_noise(self) -> list[float]:
+        """Nine floats: attitude [rad], gyro [rad/s] and accelerometer [m/s^2] noise of one reading."""
         if self._next == len(self._block):
-            self._block = self.rng.standard_normal((NOISE_BLOCK, 9)) * self._scale
+            self._block = (self.rng.standard_normal((NOISE_BLOCK, 9)) * self._scale).tolist()
             self._next = 0
         self._next += 1
         return self._block[self._next - 1]
 
     def read(
-        self, body: BodyState, quaternion_wxyz, acceleration_world: np.ndarray
+        self, body: BodyState, quaternion_wxyz, acceleration_world
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A reading for the true state, its orientation quaternion (w, x, y, z) and the true CoM
-        acceleration (3,) in {S} [m/s^2]: (quaternion (4,) with the attitude error applied in {B},
-        gyro (3,) in {B} [rad/s], specific force R^T (a - g) (3,) in {B} [m/s^2]).
+        acceleration in {S} [m/s^2] ((3,) array or three floats): (quaternion (4,) with the attitude
+        error applied in {B}, gyro (3,) in {B} [rad/s], specific force R^T (a - g) (3,) in {B} [m/s^2]).
 
         On Python floats (it runs every physics step, on 3-vectors).
         """
-        white = self._white_noise().tolist()
+        white = self._white_noise()
         quaternion = quaternion_multiply(quaternion_wxyz, quaternion_from_rotation_vector(white[0:3]))
         wx, wy, wz = body.omega_body.tolist()
         bx, by, bz = self._gyro_bias
         gyro = (wx + bx + white[3], wy + by + white[4], wz + bz + white[5])
-        ax, ay, az = acceleration_world.tolist()
+        ax, ay, az = (
+            acceleration_world.tolist() if isinstance(acceleration_world, np.ndarray) else acceleration_world
+        )
         az += GRAVITY_MPS2  # a - g, g = (0, 0, -9.81)
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = body.R_world_from_body.tolist()
         fx, fy, fz = self._accel_bias

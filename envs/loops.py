@@ -10,6 +10,7 @@ paper's studies (``experiments``).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from typing import Protocol
 
@@ -116,15 +117,19 @@ class HeldForceLoop:
             span = min(self._next_tick_step - self.step_count, steps - done)
             times = (self.step_count + np.arange(span)) * dt
             stance = self.planner.in_stance(times)
-            wrenches = (
-                [None] * span if self.disturbance is None else [self.disturbance(t) for t in times.tolist()]
-            )
             forces, feet = self._command.mpc.forces_world, self._command.swing_feet_world
-            start = 0
-            for i in range(1, span + 1):
-                if i == span or wrenches[i] is not wrenches[start] or (stance[i] != stance[start]).any():
-                    sim.step(forces, stance[start], feet, wrenches[start], steps=i - start)
-                    start = i
+            # Held intervals end where the stance pattern or the wrench changes.
+            changes = (stance[1:] != stance[:-1]).any(axis=1)
+            if self.disturbance is None:
+                wrenches = [None] * span
+            else:
+                wrenches = [self.disturbance(t) for t in times.tolist()]
+                changes |= np.array(
+                    [after is not before for before, after in itertools.pairwise(wrenches)], dtype=bool
+                )
+            bounds = [0, *(np.flatnonzero(changes) + 1).tolist(), span]
+            for start, end in itertools.pairwise(bounds):
+                sim.step(forces, stance[start], feet, wrenches[start], steps=end - start)
             self.step_count += span
             done += span
         return commands

@@ -61,6 +61,7 @@ from rfmpc.locomotion import LocomotionCommand
 from rfmpc.mpc import MPCResult
 from rfmpc.reference import HorizonReference
 from rfmpc.robot import PANTHER
+from rfmpc.solvers import DEFAULT_SOLVER
 from rfmpc.srb import BodyState
 from rfmpc.stack import ContactDetection, LocomotionStack, Measurement, StackConfig, StateSource
 
@@ -137,9 +138,10 @@ class PantherEnv(gymnasium.Env):
         render_mode: None, "rgb_array" (headless TinyRenderer) or "human".
         timing_in_info: put the wall-clock MPC solve time in ``info["mpc_solve_ms"]`` (off by
             default: Gymnasium's ``check_env`` compares the info of two identical steps).
-        qp_solver: the MPC's QP solver (:func:`rfmpc.solvers.make_solver`). The default, quadprog,
-            is exact and bit-reproducible, so same-seed episodes are identical; proxsuite's last
-            bits vary between solver instances.
+        qp_solver: the MPC's QP solver (:func:`rfmpc.solvers.make_solver`). The default, the
+            compiled dual active-set method, is exact and bit-reproducible, so same-seed episodes
+            are identical (as with quadprog and daqp); proxsuite's last bits vary between solver
+            instances.
         friction: ground friction coefficient (the MPC keeps its own mu of Table II).
         mass_scale: factor on the simulated robot's mass and inertia; the controller keeps the
             nominal model (a model-mismatch test).
@@ -178,7 +180,7 @@ class PantherEnv(gymnasium.Env):
         decision_period_s: float = 0.04,
         render_mode: str | None = None,
         timing_in_info: bool = False,
-        qp_solver: str = "quadprog",
+        qp_solver: str = DEFAULT_SOLVER,
         friction: float = 1.0,
         mass_scale: float = 1.0,
         push: Push | None = None,
@@ -488,8 +490,10 @@ class PantherEnv(gymnasium.Env):
             body.R_world_from_body.reshape(-1), body.omega_body, body.R_world_from_body.T @ body.v_com_world,
             body.p_com_world[2:3], m.q, m.dq, np.sin(phase), np.cos(phase), self.command, self._last_action,
         )  # fmt: skip
-        observation = np.nan_to_num(np.concatenate(parts).astype(np.float32), nan=0.0)
-        return np.clip(observation, -self._bounds, self._bounds)
+        observation = np.concatenate(parts).astype(np.float32)
+        np.clip(observation, -self._bounds, self._bounds, out=observation)  # +-inf to the bounds
+        observation[np.isnan(observation)] = 0.0
+        return observation
 
     # --- rendering --------------------------------------------------------------------------------
     def _gui(self) -> bool:

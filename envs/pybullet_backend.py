@@ -20,6 +20,7 @@ from envs.imu import ImuNoise, SimulatedImu
 from envs.pybullet_quiet import pybullet
 from envs.pybullet_sim import PyBulletPanther, SimulatedState
 from envs.world import Stage, World
+from rfmpc import jit, leg_kernels
 from rfmpc.robot import PANTHER, ActuatorParams, RobotParams
 from rfmpc.srb import BodyState
 from rfmpc.stack import JointCommand, Measurement
@@ -69,6 +70,7 @@ class PyBulletBackend:
             self.sim.add_scenery(lambda: self._build_stage(self.world.stage))
         self.imu, self.imu_noise = bool(imu), imu_noise
         self._limit = (ActuatorParams() if actuators is None else actuators).max_torque_Nm
+        self._compiled = jit.compiled()
         self._imu: SimulatedImu | None = None
         self._state: SimulatedState | None = None
 
@@ -128,19 +130,27 @@ class PyBulletBackend:
             tau = [min(max(x, -limit), limit) for x in tau]
         if self.platform is not None:
             self.platform.drive(self.t_s)
-        rates = before.dq.tolist()
-        self.motor_work_J += self.physics_dt_s * sum(
-            max(t * w + MOTOR_LOSS_PER_NM2 * t * t, 0.0) for t, w in zip(tau, rates)
-        )
+        self.motor_work_J += self.physics_dt_s * self._motor_power(tau, before.dq)
         self.sim.step(tau, external_force_world)
         self._steps += 1
         self._state = state = self.sim.measure(contacts=False)
         if self._imu is None:
             return Measurement(self.t_s, state.q, state.dq, ground_truth=state.body)
-        return self._measurement((state.body.v_com_world - before.body.v_com_world) / self.physics_dt_s)
+        dt = self.physics_dt_s
+        v0, v1 = before.body.v_com_world.tolist(), state.body.v_com_world.tolist()
+        return self._measurement(((v1[0] - v0[0]) / dt, (v1[1] - v0[1]) / dt, (v1[2] - v0[2]) / dt))
 
-    def _measurement(self, acceleration_world: np.ndarray) -> Measurement:
-        """The measurement of the current state, the IMU seeing ``acceleration_world`` (3,) [m/s^2]."""
+    def _motor_power(self, tau: list[float], dq: np.ndarray) -> float:
+        """sum_j max(tau_j dq_j + 0.3 tau_j^2, 0) [W] of the applied torques (12 floats) at the joint
+        rates (12,): by the compiled :func:`rfmpc.leg_kernels.motor_power`, or on Python floats
+        under ``jit.kernels("numpy")`` (read at construction)."""
+        if self._compiled:
+            return leg_kernels.motor_power(np.array(tau), dq, MOTOR_LOSS_PER_NM2)
+        return sum(max(t * w + MOTOR_LOSS_PER_NM2 * t * t, 0.0) for t, w in zip(tau, dq.tolist()))
+
+    def _measurement(self, acceleration_world) -> Measurement:
+        """The measurement of the current state, the IMU seeing ``acceleration_world`` (3,) [m/s^2]
+        (an array or three floats)."""
         state = self._state
         if self._imu is None:
             return Measurement(self.t_s, state.q, state.dq, ground_truth=state.body)

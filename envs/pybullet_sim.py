@@ -1,14 +1,14 @@
 """Panther in PyBullet: one physics client per instance, torque-controlled joints at 1 kHz or finer.
 
 The physics under :class:`envs.pybullet_backend.PyBulletBackend`: it reports the simulator's state
-(base pose and twist, joint angles and rates) and takes joint torques. Quaternions
-exist only here, in :func:`rotation_from_quaternion` (PyBullet's x, y, z, w order).
+(base pose and twist, joint angles and rates) and takes joint torques. Quaternions in PyBullet's
+x, y, z, w order exist only here (:func:`rotation_from_quaternion` and :meth:`PyBulletPanther.measure`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,10 +33,10 @@ def quaternion_from_rotation(rotation: np.ndarray) -> tuple[float, float, float,
     return float(x), float(y), float(z), float(w)
 
 
-@dataclass(frozen=True)
-class SimulatedState:
+class SimulatedState(NamedTuple):
     """The simulator's state after a physics step (ground truth, not what the robot's sensors give:
-    :class:`envs.pybullet_backend.PyBulletBackend` turns it into a :class:`rfmpc.stack.Measurement`).
+    :class:`envs.pybullet_backend.PyBulletBackend` turns it into a :class:`rfmpc.stack.Measurement`;
+    immutable, a named tuple because one is made every physics step).
 
     Attributes:
         body: base state in {S}.
@@ -183,19 +183,29 @@ class PyBulletPanther:
 
     def measure(self, contacts: bool = True) -> SimulatedState:
         """The current measurement; ``contacts=False`` leaves ``foot_contact`` None (a query the
-        controller never needs, skipped in the env's 1 kHz loop)."""
+        controller never needs, skipped in the env's 1 kHz loop).
+
+        Three PyBullet calls (base pose, base velocity, the joints' states in one batch); omega_B =
+        R^T omega_S on Python floats (it runs every physics step).
+        """
         position, orientation = self._base_pose(self.body_id)
-        velocity, omega_world = self._base_velocity(self.body_id)
-        rotation = rotation_from_quaternion(orientation)
-        states = self._joint_states(self.body_id, self.joint_ids)
-        q, dq = np.array([state[0] for state in states]), np.array([state[1] for state in states])
+        velocity, (wx, wy, wz) = self._base_velocity(self.body_id)
+        matrix = pybullet.getMatrixFromQuaternion(orientation)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = matrix
+        omega_body = (
+            r00 * wx + r10 * wy + r20 * wz,
+            r01 * wx + r11 * wy + r21 * wz,
+            r02 * wx + r12 * wy + r22 * wz,
+        )
+        q, dq, _, _ = zip(*self._joint_states(self.body_id, self.joint_ids))
         touching = None
         if contacts:
             feet = {c[3] for c in self.client.getContactPoints(self.body_id, self.ground)}
             touching = np.array([foot in feet for foot in self.foot_ids])
-        body = BodyState(np.array(position), np.array(velocity), rotation, rotation.T @ np.array(omega_world))
+        rotation = np.array(matrix).reshape(3, 3)
+        body = BodyState(np.array(position), np.array(velocity), rotation, np.array(omega_body))
         x, y, z, w = orientation
-        return SimulatedState(body, (w, x, y, z), q, dq, touching)
+        return SimulatedState(body, (w, x, y, z), np.array(q), np.array(dq), touching)
 
     def show(self, body: BodyState, q: np.ndarray) -> None:
         """Pose the robot (base state and (12,) joint angles) without simulating, for rendering."""
@@ -230,7 +240,7 @@ class PyBulletPanther:
             forces=torques if isinstance(torques, list) else np.asarray(torques, dtype=float).tolist(),
         )
         if external_force_world is not None:
-            position = self.client.getBasePositionAndOrientation(self.body_id)[0]
+            position = self._base_pose(self.body_id)[0]
             self.client.applyExternalForce(
                 self.body_id, -1, [float(f) for f in external_force_world], position, pybullet.WORLD_FRAME
             )

@@ -3,16 +3,22 @@
 
 The plant has no legs: its joints are the inverse kinematics of the kinematic feet, and their rates
 the difference of those angles over the last physics step; it has no IMU, so the controller runs on
-the ground truth and the schedule.
+the ground truth and the schedule. With the compiled kernels in force at the backend's construction
+(:mod:`rfmpc.jit`, the default) its plants integrate in compiled held steps and the joint angles
+come from one kernel call (:func:`rfmpc.srb_kernels.joint_angles`); otherwise from numpy.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from envs.srb_sim import SRBSimulator
 from envs.world import World
-from rfmpc.leg import inverse_kinematics
+from rfmpc import jit, srb_kernels
+from rfmpc.errors import ShapeError
+from rfmpc.leg import SIDE, inverse_kinematics
 from rfmpc.robot import PANTHER, RobotParams
 from rfmpc.srb import BodyState
 from rfmpc.stack import Measurement
@@ -39,6 +45,8 @@ class SRBBackend:
         self.robot, self.physics_dt_s, self.friction = robot, float(physics_dt_s), float(friction)
         self.world = World() if world is None else world
         self.sim: SRBSimulator | None = None
+        self._kernels = jit.backend()
+        self._abad_offsets = SIDE * robot.abad_offset_m
 
     def set_friction(self, friction: float) -> None:
         """The ground's Coulomb coefficient from the next :meth:`reset` on."""
@@ -52,8 +60,9 @@ class SRBBackend:
         given (feet on the backflip's stage) (``rng`` is unused: the plant has no sensor noise)."""
         if pose is not None:
             body, feet = pose
-            self.sim = SRBSimulator(self.robot, body, np.array(feet, dtype=float), self.physics_dt_s,
-                                    friction=self.friction, project_feet=False)  # fmt: skip
+            with jit.kernels(self._kernels):
+                self.sim = SRBSimulator(self.robot, body, np.array(feet, dtype=float), self.physics_dt_s,
+                                        friction=self.friction, project_feet=False)  # fmt: skip
             self._q = self.joint_angles()
             return self.measure(self._q)
         ground = self.world.ground_height_m
@@ -63,8 +72,9 @@ class SRBBackend:
             rocking = self.world.rocking
             motion = lambda t_s: rocking.top_frame(t_s, ground)  # noqa: E731
         feet = self.robot.nominal_feet_world() + np.array([0.0, 0.0, ground])
-        self.sim = SRBSimulator(self.robot, body, feet, self.physics_dt_s, friction=self.friction,
-                                ground_motion=motion)  # fmt: skip
+        with jit.kernels(self._kernels):
+            self.sim = SRBSimulator(self.robot, body, feet, self.physics_dt_s, friction=self.friction,
+                                    ground_motion=motion)  # fmt: skip
         self._q = self.joint_angles()
         return self.measure(self._q)
 
@@ -74,8 +84,22 @@ class SRBBackend:
         return self.sim.state
 
     def joint_angles(self) -> np.ndarray:
-        """(12,) joint angles that put the feet (contact points) where the plant has them."""
+        """(12,) joint angles that put the feet (contact points) where the plant has them.
+
+        Raises:
+            ShapeError: the plant's state or feet are not finite.
+        """
         body, robot = self.sim.state, self.robot
+        if self._kernels == "numba":
+            f64 = np.ascontiguousarray
+            q = srb_kernels.joint_angles(
+                f64(body.p_com_world, dtype=float), f64(body.R_world_from_body, dtype=float), self.sim.feet,
+                robot.foot_radius_m, robot.hip_positions_body, self._abad_offsets, robot.thigh_length_m,
+                robot.shank_length_m,
+            )  # fmt: skip
+            if not math.isfinite(sum(q.tolist())):
+                raise ShapeError(f"the plant's feet are not finite relative to its body: joint angles {q}")
+            return q
         centres = self.sim.feet + np.array([0.0, 0.0, robot.foot_radius_m])
         relative = (centres - body.p_com_world) @ body.R_world_from_body - robot.hip_positions_body
         return np.concatenate([inverse_kinematics(leg, relative[leg], robot) for leg in range(4)])

@@ -1,7 +1,9 @@
 """The nonlinear single-rigid-body plant of the paper's numerical studies (Sec. III, eq. 4).
 
 Integrates eq. 4 with fixed-step RKMK4 (``rfmpc.srb.rk4_step``, R exactly on SO(3)) under
-zero-order-hold forces. Feet are kinematic, as in the authors' code: stance feet stay where they
+zero-order-hold forces: by default each held interval in one compiled call
+(:func:`rfmpc.srb_kernels.held_step`), with ``rfmpc.jit.kernels("numpy")`` at construction in
+numpy (the oracle). Feet are kinematic, as in the authors' code: stance feet stay where they
 touched down, swing feet go where the controller puts them and are projected onto the ground at
 touchdown. Ground-reaction forces are applied only on legs in stance; the plant has no contact
 model of its own (the MPC's constraints are the only unilaterality), as in the paper's simulations.
@@ -9,11 +11,13 @@ model of its own (the MPC's constraints are the only unilaterality), as in the p
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from rfmpc import jit, srb_kernels
 from rfmpc.errors import ConfigError
 from rfmpc.robot import RobotParams
 from rfmpc.so3 import rot_y
@@ -21,6 +25,8 @@ from rfmpc.srb import BodyState, ExternalWrench, rk4_step
 
 MAX_HELD_STEP_S = 0.01
 """Longest RKMK4 step over an interval of held inputs [s]."""
+
+_NO_WRENCH = np.zeros(3)
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,9 @@ class SRBSimulator:
             of the ground's frame in {S}, its surface the frame's x-y plane; stance feet move with it.
         project_feet: put the initial feet on the ground plane (False: keep them where given, e.g.
             on a stage that only they stand on; later touchdowns are still projected).
+
+    The compiled kernels (:mod:`rfmpc.jit`) in force at construction integrate every held interval
+    in one call (:func:`rfmpc.srb_kernels.held_step` on fixed ground); otherwise the numpy code.
     """
 
     def __init__(
@@ -94,6 +103,7 @@ class SRBSimulator:
         self.feet = self.ground.project(feet) if project_feet else feet
         self._feet_on_ground = self._to_ground_frame(self.feet)
         self._stance = np.ones(4, dtype=bool)
+        self._compiled = jit.compiled()
 
     def _move_ground(self) -> None:
         """Put the ground plane where ``ground_motion`` has it at :attr:`t`."""
@@ -127,6 +137,14 @@ class SRBSimulator:
             for _ in range(steps):
                 self.step(forces_world, stance, swing_feet_world, external)
             return
+        duration = steps * self.physics_dt_s
+        pieces = max(1, math.ceil(duration / MAX_HELD_STEP_S - 1e-9))
+        if self._compiled and self.ground_motion is None:
+            self._held_step_compiled(
+                forces_world, stance, swing_feet_world, external, duration / pieces, pieces
+            )
+            self.t += duration
+            return
         touchdown = stance & ~self._stance
         swing = ~stance
         self._move_ground()
@@ -143,15 +161,45 @@ class SRBSimulator:
         applied = np.where(stance[:, None], forces_world, 0.0)
         if self.friction is not None:
             applied = self.transmitted(applied)
-        duration = steps * self.physics_dt_s
-        pieces = max(1, int(np.ceil(duration / MAX_HELD_STEP_S - 1e-9)))
-        for _ in range(pieces):
-            self.state = rk4_step(self.state, applied, self.feet, self.robot, duration / pieces, external)
+        if self._compiled:
+            self.state = srb_kernels.rk4_steps(
+                self.state, applied, self.feet, self.robot, duration / pieces, pieces, external
+            )
+        else:
+            for _ in range(pieces):
+                self.state = rk4_step(self.state, applied, self.feet, self.robot, duration / pieces, external)
         self.t += duration
+
+    def _held_step_compiled(
+        self, forces_world: np.ndarray, stance: np.ndarray, swing_feet_world: np.ndarray,
+        external: ExternalWrench | None, dt: float, pieces: int,
+    ) -> None:  # fmt: skip
+        """The fixed-ground held interval of :meth:`step` in one kernel call: ``pieces`` RKMK4 steps
+        of ``dt`` [s]."""
+        state, ground, f64 = self.state, self.ground, np.ascontiguousarray
+        push, point = (
+            (_NO_WRENCH, _NO_WRENCH) if external is None else (external.force_world, external.point_body)
+        )
+        self.state = BodyState(
+            *srb_kernels.held_step(
+                f64(state.p_com_world, dtype=float), f64(state.v_com_world, dtype=float),
+                f64(state.R_world_from_body, dtype=float), f64(state.omega_body, dtype=float), self.feet,
+                self._stance, f64(stance, dtype=bool), f64(swing_feet_world, dtype=float),
+                f64(forces_world, dtype=float), f64(ground.point_world, dtype=float),
+                f64(ground.normal_world, dtype=float), self.friction is not None,
+                0.0 if self.friction is None else self.friction, external is not None, f64(push, dtype=float),
+                f64(point, dtype=float), self.robot.mass_kg, self.robot.inertia_matrix, dt, pieces,
+            )
+        )  # fmt: skip
 
     def transmitted(self, forces_world: np.ndarray) -> np.ndarray:
         """(4, 3) forces the ground can transmit: no pull, tangential part within the friction cone."""
         normal = self.ground.normal_world
+        if self._compiled:
+            f64 = np.ascontiguousarray
+            return srb_kernels.transmitted(
+                f64(forces_world, dtype=float), f64(normal, dtype=float), self.friction
+            )
         pressing = np.maximum(forces_world @ normal, 0.0)
         tangential = forces_world - (forces_world @ normal)[:, None] * normal
         size = np.linalg.norm(tangential, axis=1)

@@ -5,11 +5,13 @@
 operating points with two-foot stance and four-foot overlaps. It then replays them, for N = 6 and
 N = 10, through
 
-- ours: :class:`rfmpc.mpc.RFMPC` with its persistent, warm-started proxsuite solver, and
+- :class:`rfmpc.mpc.RFMPC` in each of :data:`VARIANTS`: numpy or compiled kernels (:mod:`rfmpc.jit`),
+  with proxsuite, quadprog or daqp, timing each stage (linearize, build, solve) and the whole update;
 - naive: the authors' pipeline, a sparse QP rebuilt from scratch (:mod:`rfmpc.qp_sparse`) and
   solved cold by Clarabel through ``qpsolvers.solve_qp`` (interior point, like their qpSWIFT),
 
-timing each full update, and checks that both give the same first-step forces. Clarabel at its
+and checks that all give the same first-step forces. The kernels are compiled (or loaded from
+numba's cache) before anything is timed. Clarabel at its
 default tolerances (1e-8 relative gap) is 3e-3 N away from the exact optimum here, because the force
 cost R = 0.1 makes the objective flat in some directions; the naive pipeline therefore runs with its
 tolerances at 1e-11 (:data:`CLARABEL_AGREEMENT_OPTIONS`), which is what agreement within 1e-3 N takes,
@@ -27,6 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import qpsolvers
 
+from rfmpc import jit, qp_kernels
 from rfmpc.config import SIM_TROT_WALK, MPCConfig
 from rfmpc.foothold import CODE_FOOTHOLD_GAIN
 from rfmpc.gait import WALKING_TROT, GaitSchedule
@@ -37,6 +40,7 @@ from rfmpc.qp_sparse import first_step_forces, sparse_qp_at_operating_point
 from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference
 from rfmpc.reference_sources import RampReference
 from rfmpc.robot import PANTHER
+from rfmpc.solvers import make_solver
 from rfmpc.srb import BodyState, rk4_step
 
 CONTROL_DT_S = 0.01
@@ -119,43 +123,127 @@ def _timed(update, points: list[OperatingPoint]) -> tuple[list[float], np.ndarra
     return times, np.asarray(forces)
 
 
-def benchmark_horizon(horizon: int, ticks: int, progress: Progress | None = None) -> dict[str, float]:
-    """Time ours and naive over the same ``ticks`` operating points at horizon N (``progress``
-    advances once per stage: the trot, ours, naive, naive at default tolerances)."""
+@dataclass(frozen=True)
+class Variant:
+    """One implementation of the update: kernels ("numpy" or "numba") and QP solver."""
+
+    name: str
+    kernels: str
+    solver: str
+    solver_options: tuple[tuple[str, bool], ...] = ()
+
+    def mpc(self, config: MPCConfig) -> RFMPC:
+        """A fresh :class:`RFMPC` of this variant."""
+        with jit.kernels(self.kernels):
+            return RFMPC(config, PANTHER, solver=make_solver(self.solver, **dict(self.solver_options)))
+
+
+VARIANTS = (
+    Variant("numpy+proxsuite", "numpy", "proxsuite"),
+    Variant("numpy+quadprog", "numpy", "quadprog"),
+    Variant("numba+proxsuite", "numba", "proxsuite"),
+    Variant("numba+quadprog", "numba", "quadprog"),
+    Variant("numba+daqp", "numba", "daqp", (("warm_start", False),)),
+    Variant("numba+daqp-warm", "numba", "daqp", (("warm_start", True),)),
+    Variant("numba+dual-active-set", "numba", "dual-active-set"),
+)
+"""The implementations timed side by side: numpy kernels (the oracle, and the package's update before
+the compiled kernels) and compiled ones, each with proxsuite (persistent, warm-started), quadprog
+(cold), daqp (cold, or warm-started from the last active set) and the package's own compiled dual
+active-set method."""
+DEFAULT_VARIANT = "numba+daqp"
+"""What :class:`rfmpc.mpc.RFMPC` and the environments use by default."""
+
+
+def _linearize_time(mpc: RFMPC, point: OperatingPoint) -> float:
+    """Wall time [s] of eq. 26's model alone about ``point``, in the variant's kernels."""
+    model, state = mpc._model, point.state
+    args = (state.R_world_from_body, state.omega_body, state.p_com_world, point.u_op, point.p_feet_world)
+    start = time.perf_counter()
+    if mpc._compiled:
+        qp_kernels.affine_model(*args, model.mass, model.inertia, model.dt_inertia_inv, model.dt,
+                                model.gravity_dt, model.A, model.B, model.d)  # fmt: skip
+    else:
+        model.update(*args)
+    return time.perf_counter() - start
+
+
+def time_variant(variant: Variant, config: MPCConfig, points: list[OperatingPoint]) -> dict:
+    """Per-stage and total wall times of ``variant`` over ``points`` (two passes, fresh solvers).
+
+    The first pass times the stages one by one (linearize; build = linearize + condense + constraints;
+    solve), the second the whole :meth:`RFMPC.update` (input checks and result included); both
+    replay the recorded u_op, so every tick solves the recorded problem.
+    """
+    staged, whole = variant.mpc(config), variant.mpc(config)
+    linearize, build, solve, iterations = [], [], [], []
+    for point in points:
+        staged.reset(point.u_op)
+        linearize.append(_linearize_time(staged, point))
+        start = time.perf_counter()
+        qp, _ = staged._build(point.state, point.p_feet_world, point.reference)
+        build.append(time.perf_counter() - start)
+        output = staged.solver.solve(qp)
+        solve.append(output.solve_time_s)
+        iterations.append(output.iterations)
+
+    def update(point: OperatingPoint) -> np.ndarray:
+        if not np.array_equal(whole.u_op, point.u_op):  # the replay reproduces the recording exactly
+            whole.reset(point.u_op)
+        result = whole.update(point.state, point.p_feet_world, point.reference)
+        return result.forces_world if result.ok else np.full((4, 3), np.nan)
+
+    total, forces = _timed(update, points)
+    total_p50, total_p99 = _percentiles_us(total)
+    return {
+        "linearize_p50_us": round(_percentiles_us(linearize)[0], 1),
+        "build_p50_us": round(_percentiles_us(build)[0], 1),
+        "solve_p50_us": round(_percentiles_us(solve)[0], 1),
+        "total_p50_us": round(total_p50, 1),
+        "total_p99_us": round(total_p99, 1),
+        "mean_iterations": round(float(np.mean(iterations)), 2),
+        "forces": forces,
+    }
+
+
+def benchmark_horizon(horizon: int, ticks: int, progress: Progress | None = None) -> dict:
+    """Time every variant and the naive pipeline over the same ``ticks`` operating points at horizon
+    N (``progress`` advances once per stage: the trot, each variant, naive, naive at default
+    tolerances)."""
     config = replace(SIM_TROT_WALK, horizon=horizon)
     points = trot_operating_points(config, ticks)
     stage = progress.update if progress is not None else lambda note: None
-    stage(f"N{horizon}: ours")
-    mpc = RFMPC(config, PANTHER)
-
-    def ours(point: OperatingPoint) -> np.ndarray:
-        if not np.array_equal(mpc.u_op, point.u_op):  # the replay reproduces the recording exactly
-            mpc.reset(point.u_op)
-        result = mpc.update(point.state, point.p_feet_world, point.reference)
-        return result.forces_world if result.ok else np.full((4, 3), np.nan)
-
-    ours_s, ours_forces = _timed(ours, points)
+    for variant in VARIANTS:  # compile (or load the cache of) the kernels outside the timing
+        variant.mpc(config).update(points[0].state, points[0].p_feet_world, points[0].reference)
+    variants = {}
+    for variant in VARIANTS:
+        stage(f"N{horizon}: {variant.name}")
+        variants[variant.name] = time_variant(variant, config, points)
     stage(f"N{horizon}: naive")
     naive_s, naive_forces = _timed(lambda p: naive_update(config, p, **CLARABEL_AGREEMENT_OPTIONS), points)
     stage(f"N{horizon}: naive at default tolerances")
     default_s, default_forces = _timed(lambda p: naive_update(config, p), points)
     stage("")
-    ours_p50, ours_p99 = _percentiles_us(ours_s)
     naive_p50, naive_p99 = _percentiles_us(naive_s)
-    default_p50, _ = _percentiles_us(default_s)
+    for row in variants.values():
+        forces = row.pop("forces")
+        row["ratio_p50"] = round(naive_p50 / row["total_p50_us"], 2)
+        row["max_force_diff_N"] = float(np.max(np.abs(forces - naive_forces)))
+    ours = variants[DEFAULT_VARIANT]
     stance_now = np.bincount([int(p.reference.contact[0].sum()) for p in points], minlength=5)
     return {
         "ticks": len(points),
         "ticks_with_2_and_4_stance_legs": [int(stance_now[2]), int(stance_now[4])],
-        "ours_p50_us": round(ours_p50, 1),
-        "ours_p99_us": round(ours_p99, 1),
+        "default": DEFAULT_VARIANT,
+        "ours_p50_us": ours["total_p50_us"],
+        "ours_p99_us": ours["total_p99_us"],
         "naive_p50_us": round(naive_p50, 1),
         "naive_p99_us": round(naive_p99, 1),
-        "ratio_p50": round(naive_p50 / ours_p50, 2),
-        "ratio_p99": round(naive_p99 / ours_p99, 2),
-        "max_force_diff_N": float(np.max(np.abs(ours_forces - naive_forces))),
-        "naive_default_tol_p50_us": round(default_p50, 1),
-        "naive_default_tol_max_force_diff_N": float(np.max(np.abs(ours_forces - default_forces))),
+        "ratio_p50": ours["ratio_p50"],
+        "max_force_diff_N": ours["max_force_diff_N"],
+        "naive_default_tol_p50_us": round(_percentiles_us(default_s)[0], 1),
+        "naive_default_tol_max_force_diff_N": float(np.max(np.abs(default_forces - naive_forces))),
+        "variants": variants,
     }
 
 
@@ -166,10 +254,31 @@ that long to pass both stance patterns many times."""
 
 def measure(ticks: int) -> dict:
     """Both horizons over ``ticks`` operating points, and the machine (the ``--json`` object)."""
-    with Progress(8, "rfmpc.bench") as progress:
+    with Progress(2 * (len(VARIANTS) + 3), "rfmpc.bench") as progress:
         results: dict = {f"N{n}": benchmark_horizon(n, ticks, progress) for n in (6, 10)}
     results["machine"] = f"{platform.processor() or platform.machine()}, {platform.python_version()}"
     return results
+
+
+def print_table(results: dict) -> None:
+    """The per-stage table of every variant, then the naive pipeline, per horizon."""
+    header = ("", "linearize", "build", "solve", "total p50", "total p99", "x naive", "max |dF|", "iters")
+    print("{:24} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8} {:>10} {:>6}".format(*header))
+    for key in ("N6", "N10"):
+        r = results[key]
+        print(f"{key} ({r['ticks']} ticks; default {r['default']})")
+        for name, v in r["variants"].items():
+            times = [v[k] for k in ("linearize_p50_us", "build_p50_us", "solve_p50_us", "total_p50_us")]
+            print(
+                f"  {name:22}" + "".join(f" {t:>8.0f}us" for t in times) + f" {v['total_p99_us']:>8.0f}us"
+                f" {v['ratio_p50']:>8.1f} {v['max_force_diff_N']:>9.1e}N {v['mean_iterations']:>6.1f}"
+            )
+        naive = f"{r['naive_p50_us']:>8.0f}us {r['naive_p99_us']:>8.0f}us {1.0:>8.1f}"
+        print(
+            f"  {'naive':22} {'':>10} {'':>10} {'':>10} {naive}   (at default tolerances: p50 "
+            f"{r['naive_default_tol_p50_us']:.0f}us, {r['naive_default_tol_max_force_diff_N']:.1e}N off)"
+        )
+    print(f"build includes linearize; total is the whole update; {results['machine']}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -188,25 +297,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         print(json.dumps(results))
         return
-    header = (
-        "",
-        "ours p50",
-        "ours p99",
-        "naive p50",
-        "naive p99",
-        "ratio p50",
-        "max |dF|",
-        "naive@default p50",
-    )
-    print("{:4} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>18}".format(*header))
-    for key in ("N6", "N10"):
-        r = results[key]
-        print(
-            f"{key:4} {r['ours_p50_us']:>8.0f}us {r['ours_p99_us']:>8.0f}us {r['naive_p50_us']:>8.0f}us "
-            f"{r['naive_p99_us']:>8.0f}us {r['ratio_p50']:>10.1f} {r['max_force_diff_N']:>9.1e}N "
-            f"{r['naive_default_tol_p50_us']:>16.0f}us"
-        )
-    print(f"{results['N6']['ticks']} trot operating points per horizon; {results['machine']}")
+    print_table(results)
 
 
 if __name__ == "__main__":

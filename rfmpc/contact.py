@@ -7,12 +7,16 @@ filter of bandwidth K_I; contact is declared when it exceeds a threshold. Only p
 used: the knee rates and the commanded knee torques. The momentum model is the knee alone (the
 paper's simplification), so leg swing accelerations also excite r; callers accept a detection
 only late in the swing (see :meth:`KneeMomentumObserver.touchdown`).
+
+An observer built under ``jit.kernels("numpy")`` steps in numpy (the oracle); otherwise by the
+compiled :func:`rfmpc.leg_kernels.knee_momentum_residual`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from rfmpc import jit, leg_kernels
 from rfmpc.errors import ConfigError
 
 KNEE_JOINTS = np.array([2, 5, 8, 11])
@@ -38,6 +42,7 @@ class KneeMomentumObserver:
         self.inertia = inertia
         self.gain = float(gain)
         self.dt_s = float(dt_s)
+        self._compiled = jit.compiled()
         self.reset()
 
     def reset(self, dq_knee: np.ndarray | None = None) -> None:
@@ -48,6 +53,12 @@ class KneeMomentumObserver:
 
     def update(self, dq_knee: np.ndarray, tau_knee: np.ndarray) -> np.ndarray:
         """One step of eq. 52 with the knee rates (4,) [rad/s] and commanded torques (4,) [N m]."""
+        if self._compiled:
+            self.residual = leg_kernels.knee_momentum_residual(
+                np.asarray(dq_knee, dtype=float), np.asarray(tau_knee, dtype=float), self.inertia,
+                self._initial_momentum, self._integral, self.residual, self.gain, self.dt_s,
+            )  # fmt: skip
+            return self.residual
         self._integral += (np.asarray(tau_knee, dtype=float) + self.residual) * self.dt_s
         momentum = self.inertia * np.asarray(dq_knee, dtype=float) - self._initial_momentum
         residual = self.gain * (momentum - self._integral)

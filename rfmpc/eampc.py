@@ -28,7 +28,7 @@ from rfmpc.mpc import ConvexMPC
 from rfmpc.qp import CondensedQP
 from rfmpc.reference import HorizonReference
 from rfmpc.robot import PANTHER, RobotParams
-from rfmpc.solvers import QPSolver
+from rfmpc.solvers import DEFAULT_SOLVER, QPSolver
 from rfmpc.srb import GRAVITY_WORLD, BodyState
 
 EulerRates = Literal["full", "yaw_only"]
@@ -48,7 +48,7 @@ class EAMPC(ConvexMPC):
         self,
         config: MPCConfig,
         robot: RobotParams = PANTHER,
-        solver: str | QPSolver = "proxsuite",
+        solver: str | QPSolver = DEFAULT_SOLVER,
         euler_rates: EulerRates = "full",
     ) -> None:
         if euler_rates not in ("full", "yaw_only"):

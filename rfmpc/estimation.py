@@ -10,17 +10,22 @@ estimated velocity integrated and pulled toward p_enc, the CoM seen from the sta
 touchdown points. Orientation and angular velocity come from the IMU (the VN-100 is an AHRS).
 A foot on the ground does not move, so p_foot = p + R r with r = foot position in {B} gives
 v_enc = -R (omega x r + J dq) for every stance foot.
+
+A filter built under ``jit.kernels("numpy")`` steps on Python floats (the oracle); otherwise by the
+compiled :func:`rfmpc.leg_kernels.complementary_filter`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from rfmpc import jit, leg_kernels
 from rfmpc.errors import ConfigError
-from rfmpc.leg import feet_position_body, foot_kinematics, leg_geometry
-from rfmpc.robot import RobotParams
+from rfmpc.leg import feet_position_body, foot_kinematics, leg_geometry, leg_table
+from rfmpc.robot import GRAVITY_MPS2, RobotParams
 from rfmpc.srb import GRAVITY_WORLD, BodyState
 
 
@@ -45,6 +50,10 @@ class ComplementaryFilter:
         ground_height_m: height of flat ground [m]: touchdown points are put on it (their foot
             sphere centre ``foot_radius_m`` above), which keeps the height observable; None
             trusts the kinematics alone (uneven ground).
+
+    Attributes:
+        p, v: (3,) the estimated CoM position [m] and velocity [m/s] in {S} (the filter's state;
+            :meth:`update` returns copies).
     """
 
     def __init__(
@@ -54,10 +63,18 @@ class ComplementaryFilter:
         self.robot = robot
         self.ground_height_m = ground_height_m
         self.dt_s = float(dt_s)
-        self.velocity_gain = np.broadcast_to(np.asarray(velocity_gain, float), (3,)).copy()
-        self.position_gain = np.broadcast_to(np.asarray(position_gain, float), (3,)).copy()
+        gains = np.empty((2, 3))  # K_v and K_p, the rows the compiled step reads
+        gains[0], gains[1] = velocity_gain, position_gain
+        self.velocity_gain, self.position_gain = gains
         if not dt_s > 0.0 or (self.velocity_gain < 0).any() or (self.position_gain < 0).any():
             raise ConfigError(f"ComplementaryFilter needs dt > 0 and gains >= 0, got {dt_s}, {velocity_gain}")
+        self._compiled = jit.compiled()
+        touchdown_z = math.nan if ground_height_m is None else ground_height_m + robot.foot_radius_m
+        self._kernel_args = (
+            leg_table(robot),
+            gains,
+            np.array([robot.thigh_length_m, robot.shank_length_m, self.dt_s, GRAVITY_MPS2, touchdown_z]),
+        )
         self.reset(np.array([0.0, 0.0, robot.nominal_height_m]), np.zeros(3), np.eye(3), np.zeros(12))
 
     def reset(
@@ -66,16 +83,23 @@ class ComplementaryFilter:
         """Start at a known state; every foot's touchdown point is taken from the current kinematics."""
         self.p = np.array(p_world, dtype=float)
         self.v = np.array(v_world, dtype=float)
-        self._anchors = (self.p + feet_position_body(q, self.robot) @ R_world_from_body.T).tolist()
-        self._stance = [True] * 4
+        anchors = self.p + feet_position_body(q, self.robot) @ R_world_from_body.T
+        self._anchors = anchors if self._compiled else anchors.tolist()
+        self._stance = np.ones(4, dtype=bool) if self._compiled else [True] * 4
 
     def update(self, imu: ImuReading, q: np.ndarray, dq: np.ndarray, stance: np.ndarray) -> BodyState:
         """One step with the IMU sample, joint angles and rates (12,), and the legs in stance (4,).
 
-        Runs on Python floats (it runs at the IMU rate; on 3-vectors numpy's per-call overhead
-        costs more than the arithmetic).
+        The oracle runs on Python floats (it runs at the IMU rate; on 3-vectors numpy's per-call
+        overhead costs more than the arithmetic).
         """
         rotation, omega = imu.R_world_from_body, imu.gyro_body
+        if self._compiled:
+            leg_kernels.complementary_filter(
+                self.p, self.v, self._anchors, self._stance, rotation, omega, imu.specific_force_body, q, dq,
+                stance, *self._kernel_args,
+            )  # fmt: skip
+            return BodyState(self.p.copy(), self.v.copy(), rotation, omega)
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation.tolist()
         angles, rates, in_stance = q.tolist(), dq.tolist(), stance.tolist()
         px, py, pz = self.p.tolist()

@@ -19,6 +19,12 @@ from rfmpc.errors import ConfigError
 from rfmpc.gait import GaitSchedule
 
 
+def _read_only(stance: list[bool]) -> np.ndarray:
+    array = np.array(stance)
+    array.flags.writeable = False
+    return array
+
+
 class EventBasedGait:
     """A :class:`GaitSchedule` whose touchdowns are detected, not assumed.
 
@@ -53,8 +59,14 @@ class EventBasedGait:
         self.late_depth_m = float(late_depth_m)
         # per-leg state as Python lists: observe() runs every servo step, leg by leg
         self._stance = [True] * 4
+        self._stance_array = _read_only(self._stance)
         self._scheduled_before = [True] * 4
         self._late_since = [math.nan] * 4
+        # the schedule's stance and swing progress at the latest queried time, as lists: a servo
+        # step asks for them several times (observe, swing_progress, late_legs)
+        self._query: tuple[float | None, GaitSchedule | None] = (None, None)
+        self._query_stance: list[bool] = []
+        self._query_progress: list[float] | None = None
         self.touchdown_times: list[tuple[int, float, str]] = []
         """(leg, time, "early" | "on_time" | "late" | "timeout") of every touchdown, for evaluation."""
 
@@ -68,11 +80,26 @@ class EventBasedGait:
         """T_sw of the underlying gait [s]."""
         return self.schedule.swing_duration_s
 
+    def _scheduled(self, t_s: float) -> list[bool]:
+        """The schedule's (4,) stance at the time ``t_s`` [s], memoised for the latest time and schedule."""
+        if t_s != self._query[0] or self.schedule is not self._query[1]:
+            self._query_stance = self.schedule.in_stance(t_s).tolist()
+            self._query, self._query_progress = (t_s, self.schedule), None
+        return self._query_stance
+
+    def _scheduled_progress(self, t_s: float) -> list[float]:
+        """The schedule's (4,) swing progress at the time ``t_s`` [s], memoised as :meth:`_scheduled`."""
+        self._scheduled(t_s)
+        if self._query_progress is None:
+            self._query_progress = self.schedule.swing_progress(t_s).tolist()
+        return self._query_progress
+
     def observe(self, t_s: float, dq_knee: np.ndarray, tau_knee: np.ndarray) -> np.ndarray:
-        """Advance the observer and the per-leg states with the knee rates and torques (4,); (4,) stance."""
-        detected = (np.abs(self.observer.update(dq_knee, tau_knee)) > self.threshold_Nm).tolist()
-        scheduled = self.schedule.in_stance(t_s).tolist()
-        progress = self.schedule.swing_progress(t_s).tolist()
+        """Advance the observer and the per-leg states with the knee rates and torques (4,); (4,)
+        stance (as :meth:`in_stance`)."""
+        threshold = self.threshold_Nm
+        detected = [abs(r) > threshold for r in self.observer.update(dq_knee, tau_knee).tolist()]
+        scheduled, before = self._scheduled(t_s), self._stance.copy()
         for leg in range(4):
             if self._stance[leg]:
                 if self._scheduled_before[leg] and not scheduled[leg]:  # scheduled lift-off
@@ -84,10 +111,12 @@ class EventBasedGait:
                 if detected[leg] or waited >= self.late_timeout_s:
                     kind = ("on_time" if waited <= 1e-9 else "late") if detected[leg] else "timeout"
                     self._land(leg, t_s, kind)
-            elif progress[leg] >= self.earliest_progress and detected[leg]:
+            elif detected[leg] and self._scheduled_progress(t_s)[leg] >= self.earliest_progress:
                 self._land(leg, t_s, "early")
         self._scheduled_before = scheduled
-        return np.array(self._stance)
+        if self._stance != before:
+            self._stance_array = _read_only(self._stance)
+        return self._stance_array
 
     def _land(self, leg: int, t_s: float, kind: str) -> None:
         self._stance[leg] = True
@@ -95,17 +124,31 @@ class EventBasedGait:
         self.touchdown_times.append((leg, t_s, kind))
 
     def in_stance(self, t_s: float) -> np.ndarray:
-        """(4,) the legs in stance now (as of the last :meth:`observe`)."""
-        return np.array(self._stance)
+        """(4,) the legs in stance now (as of the last :meth:`observe`); read-only, the same array
+        until a leg lifts off or lands."""
+        return self._stance_array
 
     def swing_progress(self, t_s: float) -> np.ndarray:
         """(4,) scheduled swing progress on swing legs, 1 on late legs, 0 on stance legs."""
-        progress = np.where(self.schedule.in_stance(t_s), 1.0, self.schedule.swing_progress(t_s))
-        return np.where(self._stance, 0.0, progress)
+        if not isinstance(t_s, float):
+            progress = np.where(self.schedule.in_stance(t_s), 1.0, self.schedule.swing_progress(t_s))
+            return np.where(self._stance, 0.0, progress)
+        scheduled = self._scheduled(t_s)
+        if all(self._stance):
+            return np.zeros(4)
+        progress = self._scheduled_progress(t_s)
+        return np.array(
+            [
+                0.0 if stance else 1.0 if late else s
+                for stance, late, s in zip(self._stance, scheduled, progress)
+            ]
+        )
 
     def late_legs(self, t_s: float) -> np.ndarray:
         """(4,) bool swing legs whose scheduled swing has ended (their target goes below ground)."""
-        return ~np.array(self._stance) & self.schedule.in_stance(t_s)
+        if not isinstance(t_s, float):
+            return ~np.array(self._stance) & self.schedule.in_stance(t_s)
+        return np.array([not stance and late for stance, late in zip(self._stance, self._scheduled(t_s))])
 
     def contact_schedule(self, t_s: float, n_steps: int, dt_s: float) -> np.ndarray:
         """(n_steps, 4): the current event state now, the schedule afterwards."""

@@ -3,6 +3,10 @@
 p_foot = p_shoulder + k T_st v_d + sqrt(z0 / g) (v_shoulder - v_d), projected on the ground z = 0,
 the correction clipped to +-``max_step_m`` per axis. The paper's gain is k = 1/2; the authors' code
 uses k = 0.8 and a 0.15 m clip.
+
+:func:`capture_point_footholds` and :func:`shoulder_motion` are the readable implementation, on
+Python floats; :func:`touchdown_footholds` is the compiled kernel of the controller's per-tick use of
+them (:meth:`rfmpc.locomotion.LocomotionController`), tested against them.
 """
 
 from __future__ import annotations
@@ -11,9 +15,12 @@ import math
 
 import numpy as np
 
+from rfmpc.jit import njit
 from rfmpc.robot import GRAVITY_MPS2, RobotParams
 from rfmpc.srb import BodyState
 
+MAX_STEP_M = 0.15
+"""The authors' code's clip of the step from the shoulder, per horizontal axis [m]."""
 PAPER_FOOTHOLD_GAIN = 0.5
 """k of eq. 50 as published (the paper's SRB studies)."""
 CODE_FOOTHOLD_GAIN = 0.8
@@ -60,7 +67,7 @@ def capture_point_footholds(
     stance_s: float,
     robot: RobotParams,
     feedforward_gain: float = 0.5,
-    max_step_m: float = 0.15,
+    max_step_m: float = MAX_STEP_M,
 ) -> np.ndarray:
     """(4, 3) footholds on z = 0 in {S} [m] for the current body state.
 
@@ -84,3 +91,51 @@ def capture_point_footholds(
         step_x, step_y = min(max(step_x, -max_step_m), max_step_m), min(max(step_y, -max_step_m), max_step_m)
         footholds.append((px + rx + step_x, py + ry + step_y, 0.0))
     return np.array(footholds)
+
+
+@njit
+def _shoulder_motion(R, v, omega, shoulder):
+    """The shoulder (3 floats, {B}) relative to the CoM in {S} and its velocity in {S}, as one leg
+    of :func:`shoulder_motion`."""
+    wx = R[0, 0] * omega[0] + R[0, 1] * omega[1] + R[0, 2] * omega[2]
+    wy = R[1, 0] * omega[0] + R[1, 1] * omega[1] + R[1, 2] * omega[2]
+    wz = R[2, 0] * omega[0] + R[2, 1] * omega[1] + R[2, 2] * omega[2]
+    sx, sy, sz = shoulder
+    rx = R[0, 0] * sx + R[0, 1] * sy + R[0, 2] * sz
+    ry = R[1, 0] * sx + R[1, 1] * sy + R[1, 2] * sz
+    rz = R[2, 0] * sx + R[2, 1] * sy + R[2, 2] * sz
+    return (rx, ry, rz), (v[0] + wy * rz - wz * ry, v[1] + wz * rx - wx * rz, v[2] + wx * ry - wy * rx)
+
+
+@njit
+def touchdown_footholds(
+    p, v, R, omega, v_des, omega_des, shoulders, feedforward, capture, max_step_m, progress, rate, offsets
+):
+    """(4, 3) footholds [m] in {S}: eq. 50 (:func:`capture_point_footholds`) for the body now, each
+    shoulder moved ahead by the reference motion until its leg's touchdown, plus ``offsets``.
+
+    Args:
+        p, v: (3,) CoM position [m] and velocity [m/s] in {S}; R: (3, 3) body-to-world rotation;
+            omega: (3,) body angular velocity in {B} [rad/s].
+        v_des, omega_des: (3,) the reference's CoM velocity in {S} [m/s] and angular velocity in
+            {B} [rad/s] now.
+        shoulders: (4, 3) shoulders in {B} relative to the CoM [m].
+        feedforward: k T_st [s]; capture: sqrt(z0 / g) [s]; max_step_m: the clip [m].
+        progress, rate: (4,) swing phase and its rate [1/s]; a leg with rate > 0 touches down after
+            (1 - progress) / rate, the others now.
+        offsets: (4, 3) added to the footholds [m].
+    """
+    footholds = np.empty((4, 3))
+    vdx, vdy = v_des[0], v_des[1]
+    for leg in range(4):
+        shoulder = (shoulders[leg, 0], shoulders[leg, 1], shoulders[leg, 2])
+        (rx, ry, _), (vx, vy, _) = _shoulder_motion(R, v, omega, shoulder)
+        step_x = feedforward * vdx + capture * (vx - vdx)
+        step_y = feedforward * vdy + capture * (vy - vdy)
+        step_x, step_y = min(max(step_x, -max_step_m), max_step_m), min(max(step_y, -max_step_m), max_step_m)
+        _, (ux, uy, _) = _shoulder_motion(R, v_des, omega_des, shoulder)
+        to_touchdown = (1.0 - progress[leg]) / rate[leg] if rate[leg] > 0.0 else 0.0
+        footholds[leg, 0] = p[0] + rx + step_x + to_touchdown * ux + offsets[leg, 0]
+        footholds[leg, 1] = p[1] + ry + step_y + to_touchdown * uy + offsets[leg, 1]
+        footholds[leg, 2] = offsets[leg, 2]
+    return footholds

@@ -15,6 +15,11 @@ code (``YanranDing/RF-MPC``, ``fcns/fcn_FSM.m``; see docs/theory.md):
   (``1.35``) both map to the beginning of a stance, whichever way the rounding went.
 
 Leg order everywhere is FL, FR, HL, HR (indices 0..3). Times are in seconds.
+
+A schedule built while the compiled kernels are in force (:mod:`rfmpc.jit`, the default) answers
+the contact state at a 1-D array of times (the contact schedule over the MPC horizon, the stance of
+a held interval's physics steps) with one compiled call, :func:`_stance_grid`; its numpy code is the
+oracle and answers every other query.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rfmpc import jit
 from rfmpc.errors import ConfigError
 from rfmpc.robot import LEG_NAMES, N_LEGS
 
@@ -168,9 +174,24 @@ def gait_preset(name: str) -> GaitParams:
         raise ConfigError(f"unknown gait preset {name!r}; valid names: {', '.join(GAIT_PRESETS)}") from None
 
 
+@jit.njit
+def _stance_grid(times: np.ndarray, starts: np.ndarray, period: float, stance_s: float):
+    """(n, 4) bool stance at the (n,) ``times`` [s] of legs whose cycles start at ``starts`` (4,) [s],
+    the arithmetic of :meth:`GaitSchedule._dwell` and :meth:`GaitSchedule.in_stance`; and whether
+    every time is finite (else the result is meaningless)."""
+    stance = np.empty((times.size, 4), dtype=np.bool_)
+    finite = True
+    for k in range(times.size):
+        t = times[k]
+        finite = finite and math.isfinite(t)
+        for leg in range(4):
+            stance[k, leg] = max(t - starts[leg] + TIME_EPS_S, 0.0) % period < stance_s
+    return stance, finite
+
+
 def _check_finite_time(t: ArrayLike, what: str) -> np.ndarray:
     arr = np.asarray(t, dtype=float)
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ConfigError(f"{what} must be finite, got {t!r}")
     return arr
 
@@ -199,7 +220,10 @@ class GaitSchedule:
         self._first_liftoff = self._starts + self._stance
         # Duration of the (lengthened) first stance [t0, c_i + T_st); > 0 unless always_stance.
         self._first_stance = self._first_liftoff - self._t0
-        self._last_time, self._last_dwell = math.nan, None  # the latest float-time _dwell
+        self._start_list = self._starts.tolist()
+        self._last_time, self._last_dwell = math.nan, None  # the latest float-time _dwell_floats
+        self._grid_key, self._grid = None, None  # the latest contact_schedule's k dt_s
+        self._compiled = jit.compiled()
 
     @property
     def params(self) -> GaitParams:
@@ -244,25 +268,41 @@ class GaitSchedule:
         ``m = local mod T`` for ``local >= 0``, 0 before the cycle start; the leg is in stance iff
         ``m < T_st``, and ``m - eps`` is the true time into the current cycle.
         """
-        if isinstance(t, float):  # the hot path of the servo loop: no array round trip, and the
-            if t == self._last_time:  # servo step's several queries at one time share one result
-                return self._last_dwell
-            if not math.isfinite(t):
-                raise ConfigError(f"t must be finite, got {t!r}")
-            tt = np.float64(t)
-        else:
-            tt = _check_finite_time(t, "t")[..., None]
-        local = tt - self._starts + TIME_EPS_S
-        m = np.mod(np.maximum(local, 0.0), self._period)
         if isinstance(t, float):
-            local.flags.writeable = m.flags.writeable = False  # shared by later queries
-            self._last_time, self._last_dwell = t, (tt, local, m)
+            local, m = self._dwell_floats(t)
+            return np.float64(t), np.array(local), np.array(m)
+        tt = _check_finite_time(t, "t")[..., None]
+        local = tt - self._starts
+        local += TIME_EPS_S
+        m = np.maximum(local, 0.0)
+        np.mod(m, self._period, out=m)
         return tt, local, m
+
+    def _dwell_floats(self, t: float) -> tuple[list[float], list[float]]:
+        """``local`` and ``m`` of :meth:`_dwell` at one float time, as lists of four Python floats
+        (the same arithmetic), memoised: the control loops ask several times at one time."""
+        if t == self._last_time:
+            return self._last_dwell
+        if not math.isfinite(t):
+            raise ConfigError(f"t must be finite, got {t!r}")
+        period = self._period
+        local = [t - start + TIME_EPS_S for start in self._start_list]
+        m = [max(x, 0.0) % period for x in local]
+        self._last_time, self._last_dwell = t, (local, m)
+        return local, m
 
     def in_stance(self, t: ArrayLike) -> np.ndarray:
         """Contact state at time ``t`` [s]: (4,) bool (S + (4,) for an array t), True = stance."""
         if self._params.always_stance:
             return np.ones((*np.shape(_check_finite_time(t, "t")), N_LEGS), dtype=bool)
+        if isinstance(t, float):
+            stance = self._stance
+            return np.array([x < stance for x in self._dwell_floats(t)[1]])
+        if self._compiled and isinstance(t, np.ndarray) and t.ndim == 1 and t.dtype == np.float64:
+            stance, finite = _stance_grid(t, self._starts, self._period, self._stance)
+            if not finite:
+                raise ConfigError(f"t must be finite, got {t!r}")
+            return stance
         _, _, m = self._dwell(t)
         return m < self._stance
 
@@ -274,6 +314,9 @@ class GaitSchedule:
         """
         if self._params.always_stance:
             return np.zeros((*np.shape(_check_finite_time(t, "t")), N_LEGS))
+        if isinstance(t, float):
+            period = self._period
+            return np.array([max(x - TIME_EPS_S, 0.0) / period for x in self._dwell_floats(t)[1]])
         _, _, m = self._dwell(t)
         return np.maximum(m - TIME_EPS_S, 0.0) / self._period
 
@@ -284,9 +327,17 @@ class GaitSchedule:
         """
         if self._params.always_stance:
             return np.zeros((*np.shape(_check_finite_time(t, "t")), N_LEGS))
+        stance, swing = self._stance, self._swing
+        if isinstance(t, float):
+            return np.array(
+                [
+                    0.0 if x < stance else min(max((x - TIME_EPS_S - stance) / swing, 0.0), 1.0)
+                    for x in self._dwell_floats(t)[1]
+                ]
+            )
         _, _, m = self._dwell(t)
-        progress = np.minimum(np.maximum((m - TIME_EPS_S - self._stance) / self._swing, 0.0), 1.0)
-        return np.where(m < self._stance, 0.0, progress)
+        progress = np.minimum(np.maximum((m - TIME_EPS_S - stance) / swing, 0.0), 1.0)
+        return np.where(m < stance, 0.0, progress)
 
     def stance_progress(self, t: ArrayLike) -> np.ndarray:
         """Fraction of the current stance completed, in [0, 1]: 0 at touchdown, -> 1 at lift-off.
@@ -332,13 +383,14 @@ class GaitSchedule:
         stance and swing at ``t_s``); from then on stances last ``params.stance_s`` and swings
         ``params.swing_s``. ``params.offsets`` is not used: the legs' relative phases come from
         where they are now, advanced by ``phase_shift`` (4,) fractions of the new period if given
-        (a shift can move a leg into its other phase at once). The result describes times from
-        ``t_s`` on. Retiming a walking gait needs every leg past its lengthened first stance
-        (``t_s >= startup_end_s``): before that the waiting legs have no phase to keep, and the
-        retimed gait would lose the legs' offsets (ConfigError).
+        (a shift can move a leg into its other phase at once). The result, on this schedule's
+        kernels (compiled or numpy), describes times from ``t_s`` on. Retiming a walking gait
+        needs every leg past its lengthened first stance (``t_s >= startup_end_s``): before that
+        the waiting legs have no phase to keep, and the retimed gait would lose the legs' offsets
+        (ConfigError).
         """
         if params.always_stance:
-            return GaitSchedule(params, t_s)
+            return self._like(params, t_s)
         if t_s < self.startup_end_s - TIME_EPS_S:
             raise ConfigError(
                 f"cannot retime at t = {t_s} s: legs wait in their first stance until {self.startup_end_s} s"
@@ -354,7 +406,12 @@ class GaitSchedule:
         offsets = np.mod((starts - t0) / period, 1.0)
         offsets = np.where(offsets >= 1.0 - 1e-12, 0.0, offsets)
         retimed = GaitParams(params.name, params.stance_s, params.swing_s, tuple(float(o) for o in offsets))
-        return GaitSchedule(retimed, t0)
+        return self._like(retimed, t0)
+
+    def _like(self, params: GaitParams, t0_s: float) -> GaitSchedule:
+        """A schedule of ``params`` from ``t0_s`` on this one's kernels (compiled or numpy)."""
+        with jit.kernels("numba" if self._compiled else "numpy"):
+            return GaitSchedule(params, t0_s)
 
     def contact_schedule(self, t: float, n_steps: int, dt_s: float) -> np.ndarray:
         """Contact schedule over a prediction horizon.
@@ -373,8 +430,14 @@ class GaitSchedule:
             raise ConfigError(f"dt_s must be positive and finite, got {dt_s!r}")
         if not math.isfinite(t):
             raise ConfigError(f"t must be finite, got {t!r}")
-        times = t + dt_s * np.arange(n_steps)
         if self._params.always_stance:
             return np.ones((n_steps, N_LEGS), dtype=bool)
-        local = times[:, None] - self._starts + TIME_EPS_S
-        return np.mod(np.maximum(local, 0.0), self._period) < self._stance
+        if self._grid_key != (n_steps, dt_s):
+            self._grid_key, self._grid = (n_steps, dt_s), dt_s * np.arange(n_steps)
+        if self._compiled:
+            return _stance_grid(t + self._grid, self._starts, self._period, self._stance)[0]
+        local = (t + self._grid)[:, None] - self._starts
+        local += TIME_EPS_S
+        np.maximum(local, 0.0, out=local)
+        np.mod(local, self._period, out=local)
+        return local < self._stance

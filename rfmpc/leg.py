@@ -15,6 +15,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from rfmpc import jit, leg_kernels
 from rfmpc.errors import ShapeError
 from rfmpc.robot import RobotParams
 
@@ -69,6 +70,16 @@ def leg_geometry(robot: RobotParams) -> tuple[tuple[float, tuple[float, float, f
     """Per leg: (y0 = SIDE[leg] * abad_offset_m, the ABAD axis point in {B} (3 floats)) [m]."""
     hips = robot.hip_positions_body.tolist()
     return tuple((float(SIDE[leg]) * robot.abad_offset_m, tuple(hips[leg])) for leg in range(4))
+
+
+def _leg_table(robot: RobotParams) -> np.ndarray:
+    return leg_kernels.read_only(np.array([(y0, *hip) for y0, hip in leg_geometry(robot)]))
+
+
+def leg_table(robot: RobotParams) -> np.ndarray:
+    """(4, 4) :func:`leg_geometry` as the compiled kernels take it: per leg y0 and the ABAD axis
+    point in {B} [m] (read-only, built once per ``robot``)."""
+    return leg_kernels.packed(_leg_table, robot)
 
 
 def foot_kinematics(y0: float, l1: float, l2: float, q0: float, q1: float, q2: float):
@@ -162,8 +173,16 @@ def feet_world(
     p_com_world: np.ndarray, R_world_from_body: np.ndarray, q: np.ndarray, robot: RobotParams
 ) -> np.ndarray:
     """(4, 3) ground-contact points of the feet in {S}: kinematics to the foot sphere centre, then
-    ``foot_radius_m`` straight down (the contact point on level ground). On floats: the servo loop
-    calls it every step."""
+    ``foot_radius_m`` straight down (the contact point on level ground).
+
+    The servo loop calls it every step: the compiled kernel (:func:`rfmpc.leg_kernels.feet_world`)
+    unless ``jit.kernels("numpy")`` is in force, then this function's own code on Python floats.
+    """
+    if jit.compiled():
+        return leg_kernels.feet_world(
+            p_com_world, R_world_from_body, q, leg_table(robot), robot.thigh_length_m, robot.shank_length_m,
+            robot.foot_radius_m,
+        )  # fmt: skip
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R_world_from_body, dtype=float).tolist()
     px, py, pz = np.asarray(p_com_world, dtype=float).tolist()
     pz -= robot.foot_radius_m

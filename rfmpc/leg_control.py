@@ -26,6 +26,9 @@ the leg dynamics. Without a leg model (``leg_inertia=None``) tau_ff = 0 and only
 feedback acts. J^-1 is a damped least-squares inverse, finite at the stretched-knee singularity.
 Every torque is clipped to the actuator limit and NaN never leaves: a swing leg with a non-finite
 input gets zero torque.
+
+:func:`leg_torques` runs the compiled kernel :func:`rfmpc.leg_kernels.leg_torques` unless
+``jit.kernels("numpy")`` is in force; the Python-float code here is its oracle.
 """
 
 from __future__ import annotations
@@ -37,8 +40,9 @@ from functools import cached_property
 
 import numpy as np
 
+from rfmpc import jit, leg_kernels
 from rfmpc.errors import ConfigError
-from rfmpc.leg import SIDE, foot_kinematics, leg_geometry
+from rfmpc.leg import SIDE, foot_kinematics, leg_geometry, leg_table
 from rfmpc.leg_dynamics import LegInertia, rnea
 from rfmpc.robot import GRAVITY_MPS2, ActuatorParams, RobotParams
 
@@ -198,6 +202,27 @@ def swing_leg_torques(
     )
 
 
+def _kernel_tables(
+    robot: RobotParams, actuators: ActuatorParams, gains: SwingGains, legs: Sequence[LegInertia] | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What :func:`rfmpc.leg_kernels.leg_torques` takes of the parameters: the leg table (4, 4), the
+    constants (5,) (thigh and shank lengths, torque limit, g, lambda^2), the gain rows (4, 3) (kp, kd,
+    kp_ff, kd_ff) and the link table (4, 3, 13) (per link: mass, CoM (3), inertia (3, 3) row-major;
+    no rows without a leg model)."""
+    lengths = (robot.thigh_length_m, robot.shank_length_m)
+    constants = np.array([*lengths, actuators.max_torque_Nm, GRAVITY_MPS2, _DAMPING_SQUARED], dtype=float)
+    links = np.zeros((0, 3, 13))
+    if legs is not None:
+        links = np.array(
+            [
+                [(m, *c, *(x for row in i for x in row)) for m, c, i in zip(*inertia.as_floats)]
+                for inertia in legs
+            ]
+        )
+    read_only = leg_kernels.read_only
+    return leg_table(robot), read_only(constants), read_only(np.array(gains.floats)), read_only(links)
+
+
 def leg_torques(
     q: np.ndarray,
     dq: np.ndarray,
@@ -228,8 +253,16 @@ def leg_torques(
             [m/s] and acceleration [m/s^2] in {S}; None for zero (a foot held still in the world).
         leg_inertia: the four legs' links for the eq. 47 feed-forward; None for feedback only.
 
-    It runs on Python floats (on 3-vectors numpy's per-call overhead costs more than the arithmetic).
+    Compiled by default (:func:`rfmpc.leg_kernels.leg_torques`); under ``jit.kernels("numpy")``
+    on Python floats (on 3-vectors numpy's per-call overhead costs more than the arithmetic).
     """
+    if jit.compiled():
+        return leg_kernels.leg_torques(
+            q, dq, R_world_from_body, omega_body, v_body_world, p_com_world, stance, forces_world,
+            swing_feet_world, np.zeros((4, 3)) if swing_velocities_world is None else swing_velocities_world,
+            np.zeros((4, 3)) if swing_accelerations_world is None else swing_accelerations_world,
+            *leg_kernels.packed(_kernel_tables, robot, actuators, gains, leg_inertia),
+        )  # fmt: skip
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_world_from_body.tolist()
 
     def to_body(v) -> tuple[float, float, float]:  # R^T v

@@ -40,7 +40,7 @@ class AffineModelWorkspace:
         self.mass = float(mass)
         self.dt = float(dt)
         self.inertia = np.array(inertia_body, dtype=float)
-        self._dt_inertia_inv = self.dt * np.linalg.inv(self.inertia)
+        self.dt_inertia_inv = self.dt * np.linalg.inv(self.inertia)
         self.A = np.eye(12)
         self.A[0:3, 3:6] = self.dt * _I3
         self.A[6:9, 9:12] = self.dt * _I3
@@ -54,13 +54,13 @@ class AffineModelWorkspace:
         self._lever_legs = np.repeat(legs, 6)
         self._lever_components = np.tile(self._HAT_COMPONENT, 4)
         self._lever_signs = np.tile(self._HAT_SIGN, 4)
-        self._gravity_dt = self.dt * GRAVITY_WORLD
+        self.gravity_dt = self.dt * GRAVITY_WORLD
 
     def update(
         self, R_op: np.ndarray, omega_op: np.ndarray, p_op: np.ndarray, u_op: np.ndarray, p_feet: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A (12, 12), B (12, 12), d (12,) about the operating point; arguments as :func:`discrete_affine`."""
-        dt, inertia, dt_inv_inertia = self.dt, self.inertia, self._dt_inertia_inv
+        dt, inertia, dt_inv_inertia = self.dt, self.inertia, self.dt_inertia_inv
         levers = p_feet - p_op
         lever_hats = self._lever_hats
         lever_hats[self._lever_rows, self._lever_cols] = (
@@ -83,7 +83,7 @@ class AffineModelWorkspace:
         a[9:12, 9:12] = _I3 + dt_inv_inertia @ spin
         self.B[9:12, :] = dt_inv_inertia @ (rt @ lever_hats)
         d = self.d
-        d[3:6] = (dt / self.mass) * f_op + self._gravity_dt
+        d[3:6] = (dt / self.mass) * f_op + self.gravity_dt
         d[9:12] = dt_inv_inertia @ (omega_hat @ inertia_omega + rt_tau - rt_f_hat @ p_op)
         return a, self.B, d
 

@@ -8,26 +8,39 @@ directly (swing feet sampled at the tick). A jointed robot calls
 :meth:`LocomotionController.joint_torques` every servo step (measured body state and joints in,
 joint torques out), the same in PyBullet and on hardware: there the swing curves are evaluated at
 every step and servoed by the workspace inverse dynamics of eqs. 47-49.
+
+A controller built while the compiled kernels are in force (:mod:`rfmpc.jit`, the default) plans
+the footholds and evaluates the swing curves of the four feet in one compiled call each
+(:func:`rfmpc.foothold.touchdown_footholds`, :func:`rfmpc.swing.swing_feet`); otherwise on Python
+floats, the oracle.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
+from rfmpc import jit
 from rfmpc.contact import KNEE_JOINTS
-from rfmpc.foothold import PAPER_FOOTHOLD_GAIN, capture_point_footholds, shoulder_motion
+from rfmpc.foothold import (
+    MAX_STEP_M,
+    PAPER_FOOTHOLD_GAIN,
+    capture_point_footholds,
+    shoulder_motion,
+    touchdown_footholds,
+)
 from rfmpc.leg import feet_world
 from rfmpc.leg_control import SwingGains, leg_torques
 from rfmpc.mpc import ConvexMPC, MPCResult
 from rfmpc.reference import HorizonReference
 from rfmpc.reference_sources import ReferenceSource
-from rfmpc.robot import ActuatorParams, LegInertia, RobotParams
+from rfmpc.robot import GRAVITY_MPS2, ActuatorParams, LegInertia, RobotParams
 from rfmpc.srb import BodyState
-from rfmpc.swing import swing_foot_point
+from rfmpc.swing import swing_feet, swing_foot_point
 
 PHASE_RATE_STEP_S = 1e-6
 """Finite-difference step for the swing phase rate ds/dt of any :class:`ContactPlan` [s]."""
@@ -147,6 +160,7 @@ class LocomotionController:
         self.last_command: LocomotionCommand | None = None
         """The command of the latest MPC tick (None before the first)."""
         self._last_torques: np.ndarray | None = None
+        self._compiled = jit.compiled()
 
     def in_stance(self, t_s: float) -> np.ndarray:
         """(4,) bool: which legs the schedule has in stance at ``t_s``."""
@@ -159,8 +173,8 @@ class LocomotionController:
         kept without a copy (the servo step's feet from the kinematics); a plant's own feet array
         is copied.
         """
-        lifted = self._was_stance & ~stance
-        if lifted.any():
+        if any(was and not now for was, now in zip(self._was_stance.tolist(), stance.tolist())):
+            lifted = self._was_stance & ~stance
             self._liftoff[lifted] = p_feet_world[lifted]
         self._was_stance = stance if own else stance.copy()
         self._feet = p_feet_world if own else p_feet_world.copy()
@@ -175,8 +189,13 @@ class LocomotionController:
         """
         duration = getattr(self.gait, "swing_duration_s", None)
         if duration is not None:
-            swinging = ~self.gait.in_stance(t_s) & (progress < 1.0)
-            return np.where(swinging, 1.0 / duration if duration > 0.0 else 0.0, 0.0)
+            swing_rate = 1.0 / duration if duration > 0.0 else 0.0
+            return np.array(
+                [
+                    swing_rate if not stance and s < 1.0 else 0.0
+                    for stance, s in zip(self.gait.in_stance(t_s).tolist(), progress.tolist())
+                ]
+            )
         step = PHASE_RATE_STEP_S
         backward = progress - self.gait.swing_progress(t_s - step)
         forward = self.gait.swing_progress(t_s + step) - progress
@@ -197,15 +216,22 @@ class LocomotionController:
         self, t_s: float, progress: np.ndarray, rate: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`swing_targets` with the swing progress (4,) and its rate (4,) [1/s] at ``t_s`` given."""
-        position, velocity, acceleration = self._feet.tolist(), [[0.0] * 3] * 4, [[0.0] * 3] * 4
-        stance = self.gait.in_stance(t_s).tolist()
+        stance = self.gait.in_stance(t_s)
         late_legs = getattr(self.gait, "late_legs", None)  # event-based gaits: reach for the ground
+        if self._compiled:
+            late = np.zeros(4, dtype=bool) if late_legs is None else late_legs(t_s)
+            curves = swing_feet(
+                self._feet, self._liftoff, self._footholds, ~stance, late, progress, rate,
+                self.swing_height_m, self.touchdown_depth_m, getattr(self.gait, "late_depth_m", 0.0),
+            )  # fmt: skip
+            return curves[0], curves[1], curves[2]
+        position, velocity, acceleration = self._feet.tolist(), [[0.0] * 3] * 4, [[0.0] * 3] * 4
         late = late_legs(t_s).tolist() if late_legs is not None else [False] * 4
         liftoff, footholds = self._liftoff.tolist(), self._footholds.tolist()
         progress, rate = progress.tolist(), rate.tolist()
         height, depth = self.swing_height_m, self.touchdown_depth_m
-        for leg in range(4):
-            if stance[leg]:
+        for leg, in_stance in enumerate(stance.tolist()):
+            if in_stance:
                 continue
             p, velocity[leg], acceleration[leg] = swing_foot_point(
                 liftoff[leg], footholds[leg], progress[leg], rate[leg], height, depth
@@ -218,13 +244,21 @@ class LocomotionController:
     ) -> None:
         """Eq. 50 footholds of all legs, shoulders moved ahead to the legs' touchdown times (swing
         progress (4,) and its rate (4,) [1/s] now)."""
+        v_des, omega_des = reference.v_com_world[0], reference.omega_body[0]
+        if self._compiled:
+            robot = self.robot
+            self._footholds = touchdown_footholds(
+                state.p_com_world, state.v_com_world, state.R_world_from_body, state.omega_body, v_des,
+                omega_des, robot.shoulder_positions_body, self.foothold_gain * self.gait.stance_duration_s,
+                math.sqrt(robot.nominal_height_m / GRAVITY_MPS2), MAX_STEP_M, progress, rate,
+                np.ascontiguousarray(self.foothold_offsets_world, dtype=float),
+            )  # fmt: skip
+            return
         footholds = capture_point_footholds(
-            state, reference.v_com_world[0], self.gait.stance_duration_s, self.robot, self.foothold_gain
+            state, v_des, self.gait.stance_duration_s, self.robot, self.foothold_gain
         )
         # each shoulder moved ahead by the reference motion until its leg's touchdown
-        motion = shoulder_motion(
-            state.R_world_from_body, reference.v_com_world[0], reference.omega_body[0], self.robot
-        )
+        motion = shoulder_motion(state.R_world_from_body, v_des, omega_des, self.robot)
         shift = []
         for (_, (vx, vy, _)), s, s_rate in zip(motion, progress.tolist(), rate.tolist()):
             to_touchdown = (1.0 - s) / s_rate if s_rate > 0.0 else 0.0

@@ -15,15 +15,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfmpc import so3
-from rfmpc.config import Linearization, MPCConfig
+from rfmpc import jit, qp_kernels, so3
+from rfmpc.config import ForceConstraint, Linearization, MPCConfig
 from rfmpc.errors import ShapeError
 from rfmpc.euler import rotation_from_euler_zyx
 from rfmpc.linearize import AffineModelWorkspace, chart_transition
 from rfmpc.qp import CondensedQP, CondensedQPBuilder
 from rfmpc.reference import HorizonReference
 from rfmpc.robot import GRAVITY_MPS2, PANTHER, RobotParams
-from rfmpc.solvers import QPSolver, QPStatus, make_solver
+from rfmpc.solvers import DEFAULT_SOLVER, QPSolver, QPStatus, make_solver
 from rfmpc.srb import BodyState
 
 
@@ -83,15 +83,22 @@ class ConvexMPC:
     Args:
         config: horizon, weights and constraints (e.g. :data:`rfmpc.config.SIM_TROT_WALK`).
         robot: mass and inertia of the SRB model.
-        solver: "proxsuite" (persistent, warm-started; default) or any qpsolvers solver name,
+        solver: a name of :func:`rfmpc.solvers.make_solver` (default: the compiled dual active-set
+            method, exact and deterministic; "proxsuite", "daqp", "quadprog" or any qpsolvers name),
             or a solver object.
     """
 
-    def __init__(self, config: MPCConfig, robot: RobotParams = PANTHER, solver: str | QPSolver = "proxsuite"):
+    def __init__(
+        self, config: MPCConfig, robot: RobotParams = PANTHER, solver: str | QPSolver = DEFAULT_SOLVER
+    ):
         self.config = config
         self.robot = robot
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self._builder = CondensedQPBuilder(config)
+        self._compiled = jit.compiled()
+        n = config.horizon
+        references = ((n, 4, 3), (n, 4), (n + 1, 3, 3), *[(n + 1, 3)] * 3)
+        self._input_shapes = ((4, 3), *references, (3, 3), *[(3,)] * 3)
         self._u_op = np.zeros((4, 3))
         self.reset()
 
@@ -114,6 +121,14 @@ class ConvexMPC:
 
     def _check_inputs(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> None:
         n = self.config.horizon
+        shapes = (
+            p_feet_world.shape, reference.forces_world.shape, reference.contact.shape,
+            reference.R_world_from_body.shape, reference.p_com_world.shape, reference.v_com_world.shape,
+            reference.omega_body.shape, state.R_world_from_body.shape, state.p_com_world.shape,
+            state.v_com_world.shape, state.omega_body.shape,
+        )  # fmt: skip
+        if shapes == self._input_shapes:
+            return
         _check_array("p_feet_world", p_feet_world, (4, 3))
         _check_array("reference.forces_world", reference.forces_world, (n, 4, 3))
         _check_array("reference.contact", reference.contact, (n, 4))
@@ -125,6 +140,12 @@ class ConvexMPC:
             _check_array(f"state.{name}", getattr(state, name), (3,))
 
     def _inputs_finite(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> bool:
+        if self._compiled:
+            return qp_kernels.all_finite(
+                state.p_com_world, state.v_com_world, state.R_world_from_body, state.omega_body,
+                p_feet_world, reference.p_com_world, reference.v_com_world, reference.R_world_from_body,
+                reference.omega_body, reference.forces_world,
+            )  # fmt: skip
         arrays = (
             state.p_com_world, state.v_com_world, state.R_world_from_body, state.omega_body, p_feet_world,
             reference.p_com_world, reference.v_com_world, reference.R_world_from_body, reference.omega_body,
@@ -198,10 +219,14 @@ class RFMPC(ConvexMPC):
     """The RF-MPC controller of the paper: rotation-matrix SRB model, variation-based linearization.
 
     ``config.linearization`` picks scheme 2 (about the operating point, default) or scheme 1
-    (about the reference); see :class:`ConvexMPC` for the arguments.
+    (about the reference); see :class:`ConvexMPC` for the arguments. Scheme 2 runs as one compiled
+    call (:func:`rfmpc.qp_kernels.operating_point_qp`) when the compiled kernels are in force at
+    construction (:mod:`rfmpc.jit`), the numpy code otherwise; scheme 1 always runs in numpy.
     """
 
-    def __init__(self, config: MPCConfig, robot: RobotParams = PANTHER, solver: str | QPSolver = "proxsuite"):
+    def __init__(
+        self, config: MPCConfig, robot: RobotParams = PANTHER, solver: str | QPSolver = DEFAULT_SOLVER
+    ):
         super().__init__(config, robot, solver)
         self._model = AffineModelWorkspace(robot.mass_kg, robot.inertia_matrix, config.dt_pred_s)
 
@@ -218,6 +243,8 @@ class RFMPC(ConvexMPC):
         """Scheme 2: one model about (R, omega, p, u_op); cost error log(R_d^T R_op) + xi (eq. 32)."""
         config = self.config
         r_op = state.R_world_from_body
+        if self._compiled:
+            return self._build_operating_point_compiled(state, p_feet_world, reference)
         a, b, d = self._model.update(r_op, state.omega_body, state.p_com_world, self._u_op, p_feet_world)
         c = d - b @ self._u_op.reshape(-1)
         x0 = np.concatenate([state.p_com_world, state.v_com_world, np.zeros(3), state.omega_body])
@@ -227,6 +254,24 @@ class RFMPC(ConvexMPC):
         u_ref = reference.forces_world.reshape(config.horizon, 12)
         qp = self._builder.build(a, b, c, x0, x_ref, u_ref, active, fz_max)
         return qp, np.repeat(r_op[None], config.horizon, axis=0)
+
+    def _build_operating_point_compiled(
+        self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference
+    ) -> tuple[CondensedQP, np.ndarray]:
+        """Scheme 2 as :meth:`_build_operating_point`, linearization and condensing in one kernel."""
+        config, model, builder = self.config, self._model, self._builder
+        q_diag, r_diag = builder.stage_weights
+        hessian, gradient, prediction, free, force_index, fz_upper = qp_kernels.operating_point_qp(
+            state.R_world_from_body, state.omega_body, state.p_com_world, state.v_com_world, self._u_op,
+            p_feet_world, reference.R_world_from_body, reference.p_com_world, reference.v_com_world,
+            reference.omega_body, reference.forces_world.reshape(-1), model.mass, model.inertia,
+            model.dt_inertia_inv, model.dt, model.gravity_dt, reference.contact, config.fz_max_factor,
+            config.force_constraint is ForceConstraint.PYRAMID, q_diag, r_diag, model.A, model.B, model.d,
+        )  # fmt: skip
+        qp = builder.assemble(force_index, hessian, gradient, prediction, free, fz_upper)
+        charts = np.empty((config.horizon, 3, 3))
+        charts[:] = state.R_world_from_body
+        return qp, charts
 
     def _build_reference(
         self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference

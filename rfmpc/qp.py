@@ -26,7 +26,7 @@ import numpy as np
 
 from rfmpc.config import ForceConstraint, MPCConfig
 
-_ZERO_FORCE_N = 1e-9  # a normal-force bound at or below this pins the force at zero
+ZERO_FORCE_N = 1e-9  # a normal-force bound at or below this pins the force at zero
 NX = 12
 NU = 12
 INFINITE_BOUND = 1e20  # proxsuite and qpsolvers treat |bound| >= 1e20 as absent
@@ -73,7 +73,6 @@ class _Pattern:
     gather: np.ndarray  # (12N, n) flat indices into the A^m B powers: the prediction matrix
     r_diag: np.ndarray  # (n,) force weights
     n_stance: int
-    fz_rows: np.ndarray  # (n_stance,) flat positions of the u_z rows in l and u
 
 
 class CondensedQPBuilder:
@@ -117,9 +116,10 @@ class CondensedQPBuilder:
         """
         if self.config.force_constraint is ForceConstraint.BOX:
             return contact
-        return contact & (fz_max > _ZERO_FORCE_N)
+        return contact & (fz_max > ZERO_FORCE_N)
 
-    def _pattern(self, active: np.ndarray) -> _Pattern:
+    def pattern(self, active: np.ndarray) -> _Pattern:
+        """Index data of the contact pattern ``active`` (N, 4) bool (cached per pattern)."""
         key = active.tobytes()
         pattern = self._patterns.get(key)
         if pattern is None:
@@ -133,9 +133,7 @@ class CondensedQPBuilder:
             gather = np.ravel_multi_index((lag[:, None, :], rows, columns), self._powers.shape).reshape(
                 NX * n, -1
             )
-            rows_per_leg = self._leg_rows.shape[0]
-            fz_rows = rows_per_leg * np.arange(legs.size) + rows_per_leg - 1
-            pattern = _Pattern(force_index, gather, self._r_diag[force_index], legs.size, fz_rows)
+            pattern = _Pattern(force_index, gather, self._r_diag[force_index], legs.size)
             self._patterns[key] = pattern
         return pattern
 
@@ -193,7 +191,7 @@ class CondensedQPBuilder:
             fz_max: (N, 4) upper normal-force bound [N] (pyramid mode).
         """
         n = self.config.horizon
-        pattern = self._pattern(active)
+        pattern = self.pattern(active)
         if A.ndim == 3:
             s = self._propagate_ltv(A, B, c, x0)[:, pattern.force_index]
         else:
@@ -215,18 +213,42 @@ class CondensedQPBuilder:
             weighted.T @ (free_flat - x_ref.reshape(-1))
             - pattern.r_diag * u_ref.reshape(-1)[pattern.force_index]
         )
-        matrix, lower, upper = self._constraint_data(pattern.n_stance)
+        return self.assemble(pattern.force_index, hessian, gradient, s, free_flat.copy(), fz_max[active])
+
+    @property
+    def stage_weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """(12N,) state weights gamma^k Q (terminal gamma^(N-1) Q_f) and (12N,) force weights gamma^k R."""
+        return self._q_diag, self._r_diag
+
+    def assemble(
+        self,
+        force_index: np.ndarray,
+        hessian: np.ndarray,
+        gradient: np.ndarray,
+        prediction: np.ndarray,
+        free_response: np.ndarray,
+        fz_upper: np.ndarray,
+    ) -> CondensedQP:
+        """The :class:`CondensedQP` of a condensed cost and its constraints.
+
+        Args:
+            force_index: (n,) positions of the variables in the (N*12,) force plan.
+            hessian, gradient: (n, n) H and (n,) g; prediction: (12N, n) S; free_response: (12N,).
+            fz_upper: (n / 3,) upper normal-force bound of each stance leg-step [N] (pyramid mode).
+        """
+        n_stance = force_index.shape[0] // 3
+        matrix, lower, upper = self._constraint_data(n_stance)
         if self.config.force_constraint is ForceConstraint.PYRAMID:
             upper = upper.copy()
-            upper[pattern.fz_rows] = fz_max[active]
+            upper[self._leg_rows.shape[0] - 1 :: self._leg_rows.shape[0]] = fz_upper
         return CondensedQP(
             H=hessian,
             g=gradient,
             C=matrix,
             l=lower,
             u=upper,
-            force_index=pattern.force_index,
-            prediction=s,
-            free_response=free_flat.copy(),
-            n_stance=pattern.n_stance,
+            force_index=force_index,
+            prediction=prediction,
+            free_response=free_response,
+            n_stance=n_stance,
         )

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rfmpc import jit
 from rfmpc.errors import ConfigError
 from rfmpc.robot import GRAVITY_MPS2, RobotParams
 
@@ -81,6 +82,45 @@ class PlanarCommand:
 _SUBSTEP_S = 1e-3
 
 
+@jit.njit
+def _straight_horizon(start, accel, duration, height, contact, weight):
+    """The straight ramp's horizon in one compiled call, the arithmetic of
+    :meth:`VelocityRampReference._straight` and :func:`weight_sharing_forces`.
+
+    Args:
+        start: :meth:`VelocityRampReference._straight_start` (nine floats).
+        accel: the ramp's acceleration [m/s^2].
+        duration: N T_pred [s], sampled at duration k / N, k = 0..N.
+        height: the CoM height [m].
+        contact: (N, 4) bool contact schedule.
+        weight: M g [N].
+
+    Returns:
+        p (N+1, 3) [m] and v (N+1, 3) [m/s] in {S}, the eq. 46 forces (N, 4, 3) [N].
+    """
+    x0, y0, vx0, vy0, ex, ey, reach_s, cos_yaw, sin_yaw = start
+    n, legs = contact.shape
+    p, v = np.empty((n + 1, 3)), np.empty((n + 1, 3))
+    for k in range(n + 1):
+        tau = duration * k / n
+        c = min(tau, reach_s)
+        gained, travelled = accel * c, accel * c * (tau - 0.5 * c)
+        vx, vy = vx0 + ex * gained, vy0 + ey * gained
+        dx, dy = vx0 * tau + ex * travelled, vy0 * tau + ey * travelled
+        p[k, 0], p[k, 1], p[k, 2] = x0 + cos_yaw * dx - sin_yaw * dy, y0 + sin_yaw * dx + cos_yaw * dy, height
+        v[k, 0], v[k, 1], v[k, 2] = cos_yaw * vx - sin_yaw * vy, sin_yaw * vx + cos_yaw * vy, 0.0
+    forces = np.zeros((n, legs, 3))
+    for k in range(n):
+        count = 0
+        for leg in range(legs):
+            count += contact[k, leg]
+        share = weight / max(count, 1)
+        for leg in range(legs):
+            if contact[k, leg]:
+                forces[k, leg, 2] = share
+    return p, v, forces
+
+
 class VelocityRampReference:
     """Constant-acceleration ramp to a commanded planar velocity and yaw rate (paper III-F1).
 
@@ -88,7 +128,9 @@ class VelocityRampReference:
     the authors' code ramps v_d = acc t) and the yaw rate toward its command at ``yaw_accel_radps2``.
     Position and yaw are their integrals from the start pose, so the reference is an absolute
     trajectory as in the code; height is constant, roll and pitch zero, omega_d = [0, 0, yaw rate].
-    Stateful only in time: :meth:`horizon` must be called with non-decreasing ``t``.
+    Stateful only in time: :meth:`horizon` must be called with non-decreasing ``t``. Without
+    turning, the horizon is one compiled call (:func:`_straight_horizon`) when the compiled kernels
+    are in force at construction (:mod:`rfmpc.jit`), else the numpy code it is tested against.
     """
 
     def __init__(
@@ -110,11 +152,14 @@ class VelocityRampReference:
         self._height = robot.nominal_height_m if height_m is None else float(height_m)
         self._t = float(t0_s)
         p0 = np.zeros(3) if p0_world is None else np.asarray(p0_world, dtype=float)
-        self._xy = p0[:2].copy()
+        # now: x-y position [m], yaw [rad], heading-frame velocity [m/s] and yaw rate [rad/s], floats
+        self._xy = (float(p0[0]), float(p0[1]))
         self._yaw = float(yaw0_rad)
-        self._v_heading = np.zeros(2)
+        self._v_heading = (0.0, 0.0)
         self._yaw_rate = 0.0
         self.command = command
+        self._rotation_key, self._rotations = None, None  # the latest _heading_rotations
+        self._compiled = jit.compiled()
 
     def _profile(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Heading-frame velocity (len(tau), 2) and yaw rate (len(tau),) tau seconds after now."""
@@ -138,13 +183,7 @@ class VelocityRampReference:
         until it is reached (after T = |gap| / a), so with c = min(tau, T) the velocity is
         v0 + a c e and the distance travelled v0 tau + a c (tau - c / 2) e (e = gap / |gap|).
         """
-        vx0, vy0 = self._v_heading.tolist()
-        x0, y0 = self._xy.tolist()
-        gx, gy = self.command.vx - vx0, self.command.vy - vy0
-        gap = math.hypot(gx, gy)
-        ex, ey = (gx / gap, gy / gap) if gap > 0.0 else (0.0, 0.0)
-        reach_s = gap / self._accel
-        cos_yaw, sin_yaw = math.cos(self._yaw), math.sin(self._yaw)
+        x0, y0, vx0, vy0, ex, ey, reach_s, cos_yaw, sin_yaw = self._straight_start()
         rows = []
         for tau in taus:
             c = min(tau, reach_s)
@@ -159,18 +198,23 @@ class VelocityRampReference:
             )  # fmt: skip
         return rows
 
+    def _straight_start(self) -> tuple[float, ...]:
+        """What :meth:`_straight` starts from: position x0, y0 [m] and heading-frame velocity vx0,
+        vy0 [m/s] now, the unit gap to the command ex, ey, the time it takes T [s], and the cosine
+        and sine of the yaw."""
+        (vx0, vy0), (x0, y0) = self._v_heading, self._xy
+        gx, gy = self.command.vx - vx0, self.command.vy - vy0
+        gap = math.hypot(gx, gy)
+        ex, ey = (gx / gap, gy / gap) if gap > 0.0 else (0.0, 0.0)
+        return x0, y0, vx0, vy0, ex, ey, gap / self._accel, math.cos(self._yaw), math.sin(self._yaw)
+
     def _turning(self) -> bool:
         """Whether the yaw rate is, or is going to be, non-zero."""
         return not (self._yaw_rate == 0.0 and self.command.yaw_rate == 0.0)
 
     def _integrate(self, duration: float, intervals: int):
         """(xy, yaw, v_world, yaw_rate, v_heading) at the ``intervals`` + 1 equally spaced times of
-        [0, duration]: exact without turning (:meth:`_straight`), else the trapezoidal rule on a
-        <= 1 ms grid."""
-        if not self._turning():
-            rows = np.array(self._straight([duration * k / intervals for k in range(intervals + 1)]))
-            yaw = np.full(intervals + 1, self._yaw)
-            return rows[:, 0:2], yaw, rows[:, 2:4], np.zeros(intervals + 1), rows[:, 4:6]
+        [0, duration] while turning: the trapezoidal rule on a <= 1 ms grid."""
         per_interval = max(1, int(np.ceil(duration / (intervals * _SUBSTEP_S) - 1e-9)))
         grid = np.linspace(0.0, duration, intervals * per_interval + 1)
         velocity, yaw_rate = self._profile(grid)
@@ -195,18 +239,37 @@ class VelocityRampReference:
             return
         if not self._turning():
             ((x, y, _, _, vx, vy),) = self._straight((duration,))
-            self._xy, self._v_heading, self._t = np.array([x, y]), np.array([vx, vy]), float(t_s)
+            self._xy, self._v_heading, self._t = (x, y), (vx, vy), float(t_s)
             return
         xy, yaw, _, yaw_rate, v_heading = self._integrate(duration, 1)
-        self._xy, self._yaw = xy[-1], float(yaw[-1])
-        self._v_heading, self._yaw_rate = v_heading[-1], float(yaw_rate[-1])
+        self._xy, self._yaw = tuple(xy[-1].tolist()), float(yaw[-1])
+        self._v_heading, self._yaw_rate = tuple(v_heading[-1].tolist()), float(yaw_rate[-1])
         self._t = float(t_s)
 
     def horizon(self, t_s: float, contact: np.ndarray, dt_pred_s: float) -> HorizonReference:
         """Reference for an MPC update at ``t_s`` with an (N, 4) contact schedule, step ``dt_pred_s``."""
         self.advance(t_s)
         n = contact.shape[0]
-        xy, yaw, v_world, yaw_rate, _ = self._integrate(dt_pred_s * n, n)
+        contact = np.asarray(contact, dtype=bool)
+        if self._turning():
+            return self._turning_horizon(contact, dt_pred_s * n)
+        duration, height = dt_pred_s * n, self._height
+        if self._compiled:
+            weight = self._robot.mass_kg * GRAVITY_MPS2
+            p, v, forces = _straight_horizon(
+                self._straight_start(), self._accel, duration, height, contact, weight
+            )
+        else:
+            rows = self._straight([duration * k / n for k in range(n + 1)])
+            p = np.array([(x, y, height) for x, y, _, _, _, _ in rows])
+            v = np.array([(vx, vy, 0.0) for _, _, vx, vy, _, _ in rows])
+            forces = weight_sharing_forces(contact, self._robot.mass_kg)
+        return HorizonReference(p, v, self._heading_rotations(n + 1), np.zeros((n + 1, 3)), forces, contact)
+
+    def _turning_horizon(self, contact: np.ndarray, duration: float) -> HorizonReference:
+        """:meth:`horizon` while turning, over ``duration`` = N T_pred [s] (numpy)."""
+        n = contact.shape[0]
+        xy, yaw, v_world, yaw_rate, _ = self._integrate(duration, n)
         p = np.empty((n + 1, 3))
         p[:, :2] = xy
         p[:, 2] = self._height
@@ -218,11 +281,15 @@ class VelocityRampReference:
         rotations[:, 2, 2] = 1.0  # Rz(yaw)
         omega = np.zeros((n + 1, 3))
         omega[:, 2] = yaw_rate
-        return HorizonReference(
-            p_com_world=p,
-            v_com_world=v,
-            R_world_from_body=rotations,
-            omega_body=omega,
-            forces_world=weight_sharing_forces(contact, self._robot.mass_kg),
-            contact=np.asarray(contact, dtype=bool),
-        )
+        forces = weight_sharing_forces(contact, self._robot.mass_kg)
+        return HorizonReference(p, v, rotations, omega, forces, contact)
+
+    def _heading_rotations(self, count: int) -> np.ndarray:
+        """(count, 3, 3) copies of Rz(yaw) at the current yaw (held while not turning)."""
+        if self._rotation_key != (self._yaw, count):
+            c, s = np.cos(np.full(count, self._yaw)), np.sin(np.full(count, self._yaw))
+            rotations = np.zeros((count, 3, 3))
+            rotations[:, 0, 0], rotations[:, 0, 1], rotations[:, 1, 0], rotations[:, 1, 1] = c, -s, s, c
+            rotations[:, 2, 2] = 1.0
+            self._rotation_key, self._rotations = (self._yaw, count), rotations
+        return self._rotations.copy()

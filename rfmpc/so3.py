@@ -11,8 +11,10 @@ import math
 
 import numpy as np
 
-_SMALL_ANGLE = 1e-8
-_AXIS_FROM_SKEW_MIN_SIN = 1e-3
+SMALL_ANGLE_RAD = 1e-8
+"""Below this angle [rad] the logarithm is the skew part's first-order series."""
+AXIS_FROM_SKEW_MIN_SIN = 1e-3
+"""With cos < 0 and sin at or below this, the logarithm takes its axis from the symmetric part."""
 
 N_HAT = np.array(
     [
@@ -104,9 +106,9 @@ def log(rotation: np.ndarray) -> np.ndarray:
     sin_angle = 0.5 * float(np.sqrt(skew @ skew))
     # atan2 keeps full precision at every angle, unlike arccos near 0 and pi.
     angle = float(np.arctan2(sin_angle, cos_angle))
-    if angle < _SMALL_ANGLE:
+    if angle < SMALL_ANGLE_RAD:
         return 0.5 * skew
-    if cos_angle > 0.0 or sin_angle > _AXIS_FROM_SKEW_MIN_SIN:
+    if cos_angle > 0.0 or sin_angle > AXIS_FROM_SKEW_MIN_SIN:
         return (angle / (2.0 * sin_angle)) * skew
     # Near pi the skew part vanishes: R + R^T = 2 cos I + 2 (1 - cos) a a^T, so the axis is the
     # best-conditioned column of the symmetric part; the skew part still fixes its sign.
@@ -159,9 +161,9 @@ def log_many(rotations: np.ndarray) -> np.ndarray:
     skew = flat[:, _SKEW_PLUS] - flat[:, _SKEW_MINUS]  # (R32 - R23, R13 - R31, R21 - R12)
     sin_angle = 0.5 * np.sqrt((skew * skew).sum(axis=1))
     angle = np.arctan2(sin_angle, cos_angle)
-    scale = np.where(angle < _SMALL_ANGLE, 0.5, angle / (2.0 * np.maximum(sin_angle, 1e-300)))
+    scale = np.where(angle < SMALL_ANGLE_RAD, 0.5, angle / (2.0 * np.maximum(sin_angle, 1e-300)))
     out = scale[:, None] * skew
-    near_pi = (cos_angle <= 0.0) & (sin_angle <= _AXIS_FROM_SKEW_MIN_SIN)
+    near_pi = (cos_angle <= 0.0) & (sin_angle <= AXIS_FROM_SKEW_MIN_SIN)
     for index in np.flatnonzero(near_pi):
         out[index] = log(r[index])
     return out
@@ -203,7 +205,7 @@ def quaternion_from_rotation_vector(v) -> tuple[float, float, float, float]:
     """Unit quaternion (w, x, y, z) of exp(hat(v)), v (3,) [rad]."""
     vx, vy, vz = (float(c) for c in v)
     angle = math.sqrt(vx * vx + vy * vy + vz * vz)
-    if angle < _SMALL_ANGLE:
+    if angle < SMALL_ANGLE_RAD:
         return 1.0, 0.5 * vx, 0.5 * vy, 0.5 * vz
     s = math.sin(0.5 * angle) / angle
     return math.cos(0.5 * angle), s * vx, s * vy, s * vz

@@ -1,4 +1,5 @@
-"""QP backends for the condensed MPC problem: persistent proxsuite, direct quadprog, or any qpsolvers solver.
+"""QP backends for the condensed MPC problem: the package's own dual active-set method, daqp, proxsuite,
+quadprog, or any qpsolvers solver.
 
 All take a :class:`rfmpc.qp.CondensedQP` and return a :class:`SolverOutput`; neither raises for
 an infeasible or failed problem. The status says what happened and ``x`` is finite or ``None``.
@@ -11,12 +12,14 @@ import warnings
 from dataclasses import dataclass
 from enum import StrEnum
 
+import daqp
 import numpy as np
 import proxsuite
 import qpsolvers
 import quadprog
 import scipy.sparse as sp
 
+from rfmpc import qp_dual
 from rfmpc.errors import ConfigError
 from rfmpc.qp import INFINITE_BOUND, CondensedQP
 
@@ -238,11 +241,130 @@ class QuadprogSolver:
         return SolverOutput(x, QPStatus.SOLVED, int(iterations[0]), time.perf_counter() - start)
 
 
-QPSolver = ProxsuiteSolver | QuadprogSolver | QpsolversSolver
+_DAQP_SOLVED = (1, 2)  # optimal; optimal with a soft constraint (none here) relaxed
+_DAQP_INFEASIBLE = -1
+_DAQP_ACTIVE_UPPER, _DAQP_ACTIVE_LOWER = 1, 3  # daqp's sense bits: ACTIVE, ACTIVE | LOWER
+_DAQP_ITERATION_LIMIT = -4
 
 
-def make_solver(name: str = "proxsuite", **options: float) -> QPSolver:
-    """ "proxsuite" (default, persistent), "quadprog" (direct, exact, deterministic) or any qpsolvers name."""
+class DaqpSolver:
+    """The dual active-set method of DAQP, warm-started from the active set of the last solve.
+
+    Like quadprog it finds the exact optimum of the strictly convex QP in a finite number of
+    active-set steps, and its results do not depend on where the arrays lie in memory (checked on
+    the 300 trot QPs of ``rfmpc.bench`` at six memory offsets: identical bits), so same-seed
+    simulations stay bit-identical. Each solve starts from the constraints that were active at the
+    last solve of a problem of the same size (the contact schedule repeats, so that is usually the
+    same contact pattern one tick earlier): on the N = 6 trot benchmark this cut the active-set
+    iterations from 4.5 to 3.2 on average. A warm-started solve that does not end optimal is
+    retried cold once.
+
+    Args:
+        warm_start: start from the last active set of a problem of the same size.
+        primal_tol: DAQP's tolerance on constraint violation (in the units of C U: N).
+        iter_limit: cap on active-set iterations, reported as :attr:`QPStatus.MAX_ITER`.
+    """
+
+    name = "daqp"
+
+    def __init__(self, warm_start: bool = True, primal_tol: float = 1e-9, iter_limit: int = 1000) -> None:
+        if not primal_tol > 0.0 or iter_limit < 1:
+            raise ConfigError(
+                f"DaqpSolver needs primal_tol > 0 and iter_limit >= 1, got {primal_tol}, {iter_limit}"
+            )
+        self.warm_start = bool(warm_start)
+        self.primal_tol = float(primal_tol)
+        self.iter_limit = int(iter_limit)
+        self._active: dict[int, np.ndarray] = {}
+
+    def _solve(self, qp: CondensedQP, lower: np.ndarray, sense: np.ndarray):
+        return daqp.solve(
+            qp.H, qp.g, qp.C, qp.u, lower, sense, primal_tol=self.primal_tol, iter_limit=self.iter_limit
+        )
+
+    def solve(self, qp: CondensedQP) -> SolverOutput:
+        """Solve ``qp``; infeasible or failed problems give a status, never an exception."""
+        start = time.perf_counter()
+        n_rows = qp.C.shape[0]
+        if qp.H.shape[0] == 0:
+            return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
+        if (qp.l > qp.u).any():  # DAQP would enforce one side of a crossed pair and report success
+            return SolverOutput(None, QPStatus.INFEASIBLE, 0, time.perf_counter() - start)
+        lower = qp.l  # INFINITE_BOUND (1e20) is below any force bound: never active, as no bound
+        warm = self._active.get(n_rows) if self.warm_start else None
+        cold = np.zeros(n_rows, dtype=np.int32)
+        x, _, flag, info = self._solve(qp, lower, cold if warm is None else warm.copy())
+        iterations = int(info["iterations"])
+        if flag not in _DAQP_SOLVED and warm is not None:
+            x, _, flag, info = self._solve(qp, lower, cold)
+            iterations += int(info["iterations"])
+        x = np.asarray(x)
+        if flag in _DAQP_SOLVED and np.isfinite(x).all():
+            if self.warm_start:
+                lam = info["lam"]
+                sense = (lam != 0.0).astype(np.int32) * _DAQP_ACTIVE_UPPER
+                sense[lam < 0.0] = _DAQP_ACTIVE_LOWER
+                self._active[n_rows] = sense
+            return SolverOutput(x, QPStatus.SOLVED, iterations, time.perf_counter() - start)
+        self._active.pop(n_rows, None)  # a failed solve must not seed the next warm start
+        status = QPStatus.INFEASIBLE if flag == _DAQP_INFEASIBLE else QPStatus.FAILED
+        if flag == _DAQP_ITERATION_LIMIT:
+            status = QPStatus.MAX_ITER
+        return SolverOutput(None, status, iterations, time.perf_counter() - start)
+
+
+_DUAL_STATUS = {
+    qp_dual.SOLVED: QPStatus.SOLVED,
+    qp_dual.INFEASIBLE: QPStatus.INFEASIBLE,
+    qp_dual.MAX_ITER: QPStatus.MAX_ITER,
+    qp_dual.NOT_CONVEX: QPStatus.FAILED,
+}
+
+
+class DualActiveSetSolver:
+    """The package's own compiled Goldfarb-Idnani dual active-set method (:mod:`rfmpc.qp_dual`).
+
+    Exact and deterministic like quadprog and daqp, and one compiled call with no interface
+    overhead; every solve is cold (the method starts from the unconstrained optimum).
+
+    Args:
+        max_iter: cap on active-set steps, reported as :attr:`QPStatus.MAX_ITER`.
+    """
+
+    name = "dual-active-set"
+
+    def __init__(self, max_iter: int = 1000) -> None:
+        if max_iter < 1:
+            raise ConfigError(f"DualActiveSetSolver needs max_iter >= 1, got {max_iter}")
+        self.max_iter = int(max_iter)
+
+    def solve(self, qp: CondensedQP) -> SolverOutput:
+        """Solve ``qp``; infeasible or failed problems give a status, never an exception."""
+        start = time.perf_counter()
+        x, code, steps = qp_dual.solve_dual_active_set(qp.H, qp.g, qp.C, qp.l, qp.u, self.max_iter)
+        status = _DUAL_STATUS[code]
+        if status is QPStatus.SOLVED and not np.isfinite(x).all():
+            status = QPStatus.FAILED
+        return SolverOutput(
+            x if status is QPStatus.SOLVED else None, status, steps, time.perf_counter() - start
+        )
+
+
+QPSolver = DaqpSolver | DualActiveSetSolver | ProxsuiteSolver | QuadprogSolver | QpsolversSolver
+
+
+DEFAULT_SOLVER = "dual-active-set"
+"""The solver :class:`rfmpc.mpc.RFMPC`, the stack and the environments use unless told otherwise:
+the fastest of those measured by ``python -m rfmpc.bench``, and exact and bit-reproducible."""
+
+
+def make_solver(name: str = DEFAULT_SOLVER, **options: float) -> QPSolver:
+    """ "dual-active-set" (compiled, exact, deterministic), "daqp" (exact, deterministic), "proxsuite"
+    (persistent, warm-started), "quadprog" (direct, exact, deterministic) or any qpsolvers name."""
+    if name == "dual-active-set":
+        return DualActiveSetSolver(**options)
+    if name == "daqp":
+        return DaqpSolver(**options)
     if name == "proxsuite":
         return ProxsuiteSolver(**options)
     if name == "quadprog":

@@ -3,6 +3,9 @@
 State: CoM position ``p`` and velocity ``v`` in the world frame {S} [m, m/s], orientation
 ``R`` (body-to-world rotation matrix), body angular velocity ``omega`` in {B} [rad/s].
 Inputs: ground-reaction forces (4, 3) in {S} [N] applied at world-frame feet (4, 3) [m].
+
+:func:`rk4_step` is the integrator in numpy, the oracle of its compiled kernel
+(:func:`rfmpc.srb_kernels.rk4_steps`, several held steps in one call).
 """
 
 from __future__ import annotations

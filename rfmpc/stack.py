@@ -56,7 +56,7 @@ from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReferen
 from rfmpc.reference_sources import BodyOffsetReference, BoundingReference, PoseReference, RampReference
 from rfmpc.robot import PANTHER, ActuatorParams, LegMassModel, RobotParams, leg_inertia
 from rfmpc.so3 import rot_y, rot_z, rotation_from_quaternion
-from rfmpc.solvers import make_solver
+from rfmpc.solvers import DEFAULT_SOLVER, make_solver
 from rfmpc.srb import BodyState
 from rfmpc.timing import LoopTiming
 
@@ -334,8 +334,8 @@ class StackConfig:
         estimator, observer: their settings.
         servo_dt_s: servo step, the period of :meth:`LocomotionStack.step` [s]; the MPC period
             must be an integer multiple of it.
-        qp_solver: the MPC's QP solver (:func:`rfmpc.solvers.make_solver`); quadprog is exact and
-            bit-reproducible.
+        qp_solver: the MPC's QP solver (:func:`rfmpc.solvers.make_solver`); the default, the compiled
+            dual active-set method, is exact and bit-reproducible.
         damping_kd: joint damping of the safe command sent when a measurement or the computed
             torques are not finite [N m s/rad].
         mpc_variant: RF-MPC (the rotation matrix) or the Euler-angle baseline.
@@ -357,7 +357,7 @@ class StackConfig:
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     observer: ObserverSettings = field(default_factory=ObserverSettings)
     servo_dt_s: float = 0.001
-    qp_solver: str = "quadprog"
+    qp_solver: str = DEFAULT_SOLVER
     damping_kd: float = 0.5
     mpc_variant: MPCVariant = MPCVariant.RFMPC
 

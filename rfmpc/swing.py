@@ -12,7 +12,8 @@ sliding. The z profile is the authors' code's (control points 0, 0, c h, c h, 0,
 the foot lifts off with zero vertical velocity and, for d > 0, arrives moving down at 5 d / T_sw,
 ending d below the ground so that contact is made on time. Position, velocity and acceleration are
 analytic: with the phase rate s_dot = 1 / T_sw, v = p'(s) s_dot and
-a = p''(s) s_dot^2.
+a = p''(s) s_dot^2. :func:`swing_foot_point` evaluates one foot on Python floats; :func:`swing_feet`
+is the compiled kernel of the four feet of a controller tick, tested against it.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import math
 import numpy as np
 
 from rfmpc.errors import ConfigError, ShapeError
+from rfmpc.jit import njit
 
 APEX_FACTOR = 1.6
 """c: the bump 0, 0, c, c, 0, 0 peaks at 0.625 c at s = 1/2, so c = 1.6 puts the apex at h."""
@@ -115,3 +117,30 @@ def swing_foot_state(
         for args in zip(p0.tolist(), p1.tolist(), s.tolist(), rate.tolist())
     ]
     return tuple(np.array([foot[k] for foot in feet]).reshape(-1, 3) for k in range(3))
+
+
+_swing_foot_point = njit(swing_foot_point)
+
+
+@njit
+def swing_feet(
+    feet, liftoff, footholds, swinging, lowered, progress, rate, height_m, touchdown_depth_m, late_m
+):
+    """(3, 4, 3) desired position [m], velocity [m/s] and acceleration [m/s^2] in {S} of four feet:
+    the legs in ``swinging`` (4,) bool on their swing curves (:func:`swing_foot_point`) from
+    ``liftoff`` to ``footholds`` (4, 3) at ``progress`` and ``rate`` (4,) [1/s], those also in
+    ``lowered`` ``late_m`` [m] lower; the others at ``feet`` (4, 3), at rest."""
+    out = np.zeros((3, 4, 3))
+    for leg in range(4):
+        if not swinging[leg]:
+            out[0, leg, 0], out[0, leg, 1], out[0, leg, 2] = feet[leg, 0], feet[leg, 1], feet[leg, 2]
+            continue
+        p, v, a = _swing_foot_point(
+            (liftoff[leg, 0], liftoff[leg, 1], liftoff[leg, 2]),
+            (footholds[leg, 0], footholds[leg, 1], footholds[leg, 2]),
+            progress[leg], rate[leg], height_m, touchdown_depth_m,
+        )  # fmt: skip
+        out[0, leg, 0], out[0, leg, 1], out[0, leg, 2] = p[0], p[1], p[2] - late_m if lowered[leg] else p[2]
+        out[1, leg, 0], out[1, leg, 1], out[1, leg, 2] = v
+        out[2, leg, 0], out[2, leg, 1], out[2, leg, 2] = a
+    return out

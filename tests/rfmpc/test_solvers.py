@@ -1,4 +1,4 @@
-"""The QP backends on real MPC problems: quadprog's exactness and bit-reproducibility."""
+"""The QP backends on real MPC problems: exactness and bit-reproducibility of quadprog and daqp."""
 
 from dataclasses import replace
 
@@ -9,7 +9,7 @@ from rfmpc.bench import trot_operating_points
 from rfmpc.config import SIM_TROT_WALK
 from rfmpc.errors import ConfigError
 from rfmpc.mpc import RFMPC
-from rfmpc.solvers import QpsolversSolver, QPStatus, QuadprogSolver, make_solver
+from rfmpc.solvers import DaqpSolver, QpsolversSolver, QPStatus, QuadprogSolver, make_solver
 
 
 class _Recorder:
@@ -81,3 +81,47 @@ def test_one_quadprog_solver_keeps_problems_with_different_constraints_apart(tro
         for problem in (qp, replace(qp, C=tighter), qp):
             assert np.array_equal(shared.solve(problem).x, QuadprogSolver().solve(problem).x)
         assert not np.array_equal(shared.solve(replace(qp, C=tighter)).x, shared.solve(qp).x)
+
+
+@pytest.mark.parametrize("warm_start", [False, True])
+def test_daqp_matches_quadprog_on_the_trot(trot_qps, warm_start):
+    solver = DaqpSolver(warm_start=warm_start)
+    for qp in trot_qps:
+        result = solver.solve(qp)
+        assert result.status is QPStatus.SOLVED
+        np.testing.assert_allclose(result.x, QuadprogSolver().solve(qp).x, atol=1e-9)  # forces [N]
+
+
+def test_daqp_gives_the_same_bits_wherever_the_data_lie(trot_qps):
+    first = [DaqpSolver(warm_start=False).solve(qp).x for qp in trot_qps[:15]]
+    for offset in range(1, 4):
+        moved = DaqpSolver(warm_start=False)
+        for qp, expected in zip(trot_qps[:15], first):
+            shifted = replace(qp, H=_moved(qp.H, offset), g=_moved(qp.g, offset), C=_moved(qp.C, offset))
+            assert np.array_equal(moved.solve(shifted).x, expected)
+
+
+def test_warm_started_daqp_repeats_itself_on_the_same_sequence(trot_qps):
+    """The warm start depends on the history, so two solvers fed one sequence agree bit for bit."""
+    first, second = DaqpSolver(), DaqpSolver()
+    for qp in trot_qps:
+        a, b = first.solve(qp), second.solve(qp)
+        assert a.status is QPStatus.SOLVED and np.array_equal(a.x, b.x)
+
+
+def test_daqp_reports_infeasible_problems(trot_qps):
+    qp = trot_qps[0]
+    crossed = qp.l.copy()
+    crossed[4] = qp.u[4] + 1.0  # fz_min above fz_max on one leg-step
+    assert DaqpSolver().solve(replace(qp, l=crossed)).status is QPStatus.INFEASIBLE
+    pushed = qp.u.copy()
+    pushed[4] = -1.0  # u_z <= -1 N with |u_x| <= mu u_z: no force satisfies both
+    result = DaqpSolver().solve(replace(qp, u=pushed))
+    assert result.status is QPStatus.INFEASIBLE and result.x is None
+
+
+def test_make_solver_builds_daqp_with_its_options():
+    solver = make_solver("daqp", warm_start=False, primal_tol=1e-8)
+    assert isinstance(solver, DaqpSolver) and not solver.warm_start and solver.primal_tol == 1e-8
+    with pytest.raises(ConfigError, match="primal_tol"):
+        make_solver("daqp", primal_tol=0.0)

@@ -1,0 +1,238 @@
+"""A compiled dual active-set QP solver (Goldfarb-Idnani) for the condensed MPC problem.
+
+Solves min 1/2 x^T H x + g^T x  s.t.  l <= C x <= u for a symmetric positive definite H, the method
+of D. Goldfarb and A. Idnani (Math. Programming 27, 1983) that quadprog also implements: start at
+the unconstrained minimum, add the most violated constraint, and keep the active set's
+multipliers non-negative by dropping constraints on the way, with the factorisation
+J = L^-T Q (H = L L^T, L^-1 N_A = Q [R; 0]) updated by Givens rotations. Each step costs O(n^2),
+the start one Cholesky factorisation and one triangular inverse, O(n^3 / 3) together.
+
+Compiled with numba as one call, it avoids the per-call costs of a general-purpose solver's
+Python interface, and it exploits what the MPC's QPs look like: most ticks end with a handful of
+active friction or normal-force constraints out of several dozen. It is exact (an active-set method
+ends at the optimum of its final active set) and deterministic (the same data give the same bits).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rfmpc.jit import njit
+
+SOLVED, INFEASIBLE, MAX_ITER, NOT_CONVEX = 0, 1, 2, 3
+"""Status codes of :func:`solve_dual_active_set`."""
+
+_NO_BOUND = 1e20  # |bound| at or above this is absent (rfmpc.qp.INFINITE_BOUND)
+_VIOLATION_TOL = 1e-10  # a constraint counts as violated below -tol (1 + |bound|)
+_ZERO_STEP = 1e-14  # a primal direction with z^T n at or below this (relative) is zero
+
+
+@njit(reassociate=True)
+def _cholesky_inverse_transpose(H: np.ndarray) -> tuple[np.ndarray, bool]:
+    """J = L^-T for H = L L^T (upper triangular (n, n)); False when H is not positive definite."""
+    n = H.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        total = H[j, j]
+        for k in range(j):
+            total -= L[j, k] * L[j, k]
+        if not total > 0.0:
+            return L, False
+        diagonal = math.sqrt(total)
+        L[j, j] = diagonal
+        for i in range(j + 1, n):
+            total = H[i, j]
+            for k in range(j):
+                total -= L[i, k] * L[j, k]
+            L[i, j] = total / diagonal
+    # Solve L^T J = I row by row from the bottom (axpy on contiguous rows): J is upper triangular.
+    J = np.zeros((n, n))
+    for i in range(n - 1, -1, -1):
+        J[i, i] = 1.0
+        for k in range(i + 1, n):
+            factor = L[k, i]
+            if factor != 0.0:
+                for col in range(k, n):
+                    J[i, col] -= factor * J[k, col]
+        inverse_diagonal = 1.0 / L[i, i]
+        for col in range(i, n):
+            J[i, col] *= inverse_diagonal
+    return J, True
+
+
+@njit(reassociate=True)
+def _rotate_rows(Jt: np.ndarray, a: int, b: int, c: float, s: float) -> None:
+    """Columns a, b of J = Jt^T: Jt[a], Jt[b] <- c Jt[a] + s Jt[b], -s Jt[a] + c Jt[b]."""
+    for i in range(Jt.shape[1]):
+        left, right = Jt[a, i], Jt[b, i]
+        Jt[a, i] = c * left + s * right
+        Jt[b, i] = -s * left + c * right
+
+
+@njit(reassociate=True)
+def solve_dual_active_set(
+    H: np.ndarray, g: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray, max_iter: int
+) -> tuple[np.ndarray, int, int]:
+    """Minimise 1/2 x^T H x + g^T x subject to lower <= C x <= upper.
+
+    Args:
+        H: (n, n) symmetric positive definite; g: (n,).
+        C: (m, n); lower, upper: (m,), with |bound| >= 1e20 meaning no bound on that side.
+        max_iter: cap on active-set steps (adding or dropping one constraint each).
+
+    Returns:
+        x (n,), status (:data:`SOLVED`, :data:`INFEASIBLE`, :data:`MAX_ITER` or :data:`NOT_CONVEX`;
+        x is meaningful only when solved) and the number of active-set steps.
+    """
+    n, m = H.shape[0], C.shape[0]
+    x = np.zeros(n)
+    for i in range(m):
+        if lower[i] > upper[i]:
+            return x, INFEASIBLE, 0
+    # C's nonzeros by row (the MPC's rows touch one leg-step's three forces).
+    row_start = np.zeros(m + 1, dtype=np.int64)
+    columns = np.empty(m * n, dtype=np.int64)
+    values = np.empty(m * n)
+    count = 0
+    for i in range(m):
+        for k in range(n):
+            if C[i, k] != 0.0:
+                columns[count], values[count] = k, C[i, k]
+                count += 1
+        row_start[i + 1] = count
+    # One-sided rows sign * C[row] x >= bound.
+    rows = np.empty(2 * m, dtype=np.int64)
+    signs = np.empty(2 * m)
+    bounds = np.empty(2 * m)
+    n_constraints = 0
+    for i in range(m):
+        if upper[i] < _NO_BOUND:
+            rows[n_constraints], signs[n_constraints], bounds[n_constraints] = i, -1.0, -upper[i]
+            n_constraints += 1
+        if lower[i] > -_NO_BOUND:
+            rows[n_constraints], signs[n_constraints], bounds[n_constraints] = i, 1.0, lower[i]
+            n_constraints += 1
+    J, positive_definite = _cholesky_inverse_transpose(H)
+    if not positive_definite:
+        return x, NOT_CONVEX, 0
+    # Unconstrained minimum x = -J J^T g.
+    jt_g = np.zeros(n)
+    for j in range(n):
+        total = 0.0
+        for k in range(j + 1):  # J upper triangular
+            total += J[k, j] * g[k]
+        jt_g[j] = total
+    for i in range(n):
+        total = 0.0
+        for j in range(i, n):
+            total += J[i, j] * jt_g[j]
+        x[i] = -total
+    Jt = np.ascontiguousarray(J.T)  # J's columns as contiguous rows: the rotations act on them
+    R = np.zeros((n, n))
+    active = np.empty(n, dtype=np.int64)
+    is_active = np.zeros(n_constraints, dtype=np.bool_)
+    multipliers = np.zeros(n + 1)
+    normal = np.empty(n)
+    d = np.empty(n)
+    z = np.empty(n)
+    r = np.empty(n)
+    q = 0
+    steps = 0
+    while True:
+        # Most violated inactive constraint.
+        worst, p = 0.0, -1
+        for c in range(n_constraints):
+            if is_active[c]:
+                continue
+            row = rows[c]
+            total = 0.0
+            for e in range(row_start[row], row_start[row + 1]):
+                total += values[e] * x[columns[e]]
+            slack = signs[c] * total - bounds[c]
+            if slack < -_VIOLATION_TOL * (1.0 + abs(bounds[c])) and slack < worst:
+                worst, p = slack, c
+        if p < 0:
+            return x, SOLVED, steps
+        normal[:] = 0.0
+        for e in range(row_start[rows[p]], row_start[rows[p] + 1]):
+            normal[columns[e]] = signs[p] * values[e]
+        multipliers[q] = 0.0
+        while True:  # step toward satisfying constraint p
+            steps += 1
+            if steps > max_iter:
+                return x, MAX_ITER, steps
+            normal_norm = 0.0
+            for k in range(n):
+                normal_norm += normal[k] * normal[k]
+            for j in range(n):  # d = J^T n over the row's nonzeros
+                total = 0.0
+                for e in range(row_start[rows[p]], row_start[rows[p] + 1]):
+                    total += Jt[j, columns[e]] * normal[columns[e]]
+                d[j] = total
+            z[:] = 0.0
+            for j in range(q, n):  # z = J2 d2, the primal direction
+                dj = d[j]
+                for k in range(n):
+                    z[k] += dj * Jt[j, k]
+            for i in range(q - 1, -1, -1):  # r = R^-1 d[:q]
+                total = d[i]
+                for k in range(i + 1, q):
+                    total -= R[i, k] * r[k]
+                r[i] = total / R[i, i]
+            partial, drop = np.inf, -1
+            for i in range(q):
+                if r[i] > 0.0:
+                    ratio = multipliers[i] / r[i]
+                    if ratio < partial:
+                        partial, drop = ratio, i
+            z_normal = 0.0
+            slack = -bounds[p]
+            for k in range(n):
+                z_normal += z[k] * normal[k]
+                slack += normal[k] * x[k]
+            full = np.inf
+            if z_normal > _ZERO_STEP * normal_norm:
+                full = -slack / z_normal
+            if partial == np.inf and full == np.inf:
+                return x, INFEASIBLE, steps
+            step = min(partial, full)
+            if full < np.inf:
+                for k in range(n):
+                    x[k] += step * z[k]
+            for i in range(q):
+                multipliers[i] -= step * r[i]
+            multipliers[q] += step
+            if full <= partial:  # add p: rotate d[q+1:] into d[q], then R's new column is d[:q+1]
+                for j in range(n - 1, q, -1):
+                    if d[j] != 0.0:
+                        h = math.hypot(d[j - 1], d[j])
+                        c, s = d[j - 1] / h, d[j] / h
+                        d[j - 1], d[j] = h, 0.0
+                        _rotate_rows(Jt, j - 1, j, c, s)
+                for i in range(q + 1):
+                    R[i, q] = d[i]
+                active[q] = p
+                is_active[p] = True
+                q += 1
+                break
+            # Drop constraint `drop`: remove its column of R and multiplier, restore R's triangle.
+            is_active[active[drop]] = False
+            for i in range(drop, q):
+                active[i] = active[i + 1] if i + 1 < q else active[i]
+                multipliers[i] = multipliers[i + 1]
+                for k in range(q):
+                    R[k, i] = R[k, i + 1] if i + 1 < q else 0.0
+            q -= 1
+            for j in range(drop, q):
+                h = math.hypot(R[j, j], R[j + 1, j])
+                c, s = R[j, j] / h, R[j + 1, j] / h
+                for col in range(j, q):
+                    top, bottom = R[j, col], R[j + 1, col]
+                    R[j, col] = c * top + s * bottom
+                    R[j + 1, col] = -s * top + c * bottom
+                R[j + 1, j] = 0.0
+                _rotate_rows(Jt, j, j + 1, c, s)
+            for k in range(q + 1):
+                R[q, k] = 0.0

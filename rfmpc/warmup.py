@@ -1,0 +1,61 @@
+"""Compile every kernel of the control loop now, instead of inside the first episode.
+
+``python -m rfmpc.warmup`` runs a few ticks of each compiled path: a walking trot of the SRB plant
+under RF-MPC (linearization and condensing, the dual active-set solver, the plant's integrator,
+the locomotion bookkeeping) and the robot's stack on a standing measurement (leg control, the
+estimator, the contact observer). numba caches what it compiles on disk, so this is needed once
+after installing (or after the package's source changed); a later process loads the cache.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from rfmpc import jit
+from rfmpc.bench import trot_operating_points
+from rfmpc.config import SIM_TROT_WALK
+from rfmpc.leg import inverse_kinematics
+from rfmpc.robot import PANTHER
+from rfmpc.srb import BodyState
+from rfmpc.stack import LocomotionStack, Measurement, preset
+
+
+def standing_measurement(t_s: float) -> Measurement:
+    """Panther at rest on its four feet on z = 0, level, its CoM at the nominal height."""
+    height = PANTHER.nominal_height_m
+    sides = (1.0, -1.0, 1.0, -1.0)
+    feet = [np.array([0.0, side * PANTHER.abad_offset_m, PANTHER.foot_radius_m - height]) for side in sides]
+    q = np.concatenate([inverse_kinematics(leg, foot, PANTHER) for leg, foot in enumerate(feet)])
+    body = BodyState(
+        np.array([0.0, 0.0, height + PANTHER.foot_radius_m]), np.zeros(3), np.eye(3), np.zeros(3)
+    )
+    return Measurement(
+        t_s=t_s, q=q, dq=np.zeros(12), imu_quaternion_wxyz=np.array([1.0, 0.0, 0.0, 0.0]),
+        imu_gyro_body=np.zeros(3), imu_specific_force_body=np.array([0.0, 0.0, 9.81]), ground_truth=body,
+    )  # fmt: skip
+
+
+def warm_up() -> float:
+    """Run every compiled path a few ticks (compiling, or loading numba's cache); seconds taken."""
+    start = time.perf_counter()
+    with jit.kernels("numba"):
+        trot_operating_points(SIM_TROT_WALK, 3)
+        stack = LocomotionStack.from_config(preset("walking_trot"))
+        stack.reset(standing_measurement(0.0))
+        for tick in range(8):
+            stack.step(standing_measurement(0.001 * (tick + 1)))
+    return time.perf_counter() - start
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(prog="python -m rfmpc.warmup", description=__doc__.splitlines()[0])
+    parser.parse_args(argv)
+    print(f"compiled kernels ready in {warm_up():.1f} s (numba's on-disk cache holds them from now on)")
+
+
+if __name__ == "__main__":
+    main()
