@@ -12,10 +12,11 @@ process, after one warm-up episode start:
 * srb_vector: K (default 16) srb robots in one :class:`envs.vector_srb.SRBVectorEnv`, on this one
   process's core: steps and simulated seconds summed over the robots.
 
-For comparison it also runs PyBullet on ground truth and the time-based schedule (no estimator, no
-observer), as ``pybullet_ground_truth``. Each is run ``--repeats`` times (default 3, the same
-seeded episode each time) and reported by the median run, every run's rate listed as well: on a
-shared host single runs scatter by tens of percent.
+For comparison it also runs both backends on the numpy kernels (the compiled kernels' oracle) with
+the quadprog solver, as ``pybullet_numpy`` and ``srb_numpy``, and PyBullet on ground truth and the
+time-based schedule (no estimator, no observer), as ``pybullet_ground_truth``. Each is run
+``--repeats`` times (default 3, the same seeded episode each time) and reported by the median run,
+every run's rate listed as well: on a shared host single runs scatter by tens of percent.
 
 ``--memory`` adds, per backend (pybullet, srb), measured in a fresh process each: the resident
 memory (VmRSS of /proc/self/status) added per env (``--memory-envs`` more envs built, reset and
@@ -27,14 +28,14 @@ PyBullet decisions (400 simulated s) take minutes.
 Besides the wall-clock rates each row has simulated seconds per CPU second of the process, the rate
 of one core whatever else shares it, and CPU seconds per wall second (below 1: it waited for a core).
 
-It prints a table, or with ``--json`` one object ``{"pybullet": {"steps_per_s": ..,
-"sim_s_per_wall_s": .., "sim_seconds": .., "sim_s_per_wall_s_runs": [..], "sim_s_per_cpu_s": ..,
-"cpu_s_per_wall_s": ..}, "srb": {..}, "pybullet_ground_truth": {..}, "srb_vector": {.., "num_envs":
-K}, "machine": ".."}``, with ``--memory`` also ``"memory": {"pybullet": {"rss_per_env_mib": ..,
-"envs": .., "rss_after_warmup_mib": .., "rss_after_steps_mib": .., "rss_growth_mib": ..,
-"steps": ..}, "srb": {..}}`` (MiB = 2^20 bytes; a vector's ``steps_per_s`` counts every robot's
-decisions).
-Targets: pybullet >= 2 simulated seconds per wall second, srb >= 10, srb_vector >= 150 per core.
+It prints a table, or with ``--json`` one object with a row per name above (``"pybullet"``,
+``"srb"``, ``"pybullet_numpy"``, ``"srb_numpy"``, ``"pybullet_ground_truth"``, ``"srb_vector"``),
+each ``{"steps_per_s": .., "sim_s_per_wall_s": .., "sim_seconds": .., "sim_s_per_wall_s_runs": [..],
+"sim_s_per_cpu_s": .., "cpu_s_per_wall_s": ..}`` (the vector's also ``"num_envs": K``), and
+``"machine"``; with ``--memory`` also ``"memory": {"pybullet": {"rss_per_env_mib": .., "envs": ..,
+"rss_after_warmup_mib": .., "rss_after_steps_mib": .., "rss_growth_mib": .., "steps": ..}, "srb":
+{..}}`` (MiB = 2^20 bytes; a vector's ``steps_per_s`` counts every robot's decisions).
+Targets: pybullet >= 8 simulated seconds per wall second, srb >= 60, srb_vector >= 150 per core.
 """
 
 from __future__ import annotations
@@ -53,10 +54,13 @@ from tqdm import tqdm
 
 import envs  # noqa: F401 - registers the ids
 from envs.vector_srb import SRBVectorEnv
+from rfmpc import jit
 from rfmpc.cli_args import int_at_least
 
 ENV_ID = "Panther/Trot-v0"
-TARGETS = {"pybullet": 2.0, "srb": 10.0}
+TARGETS = {"pybullet": 8.0, "srb": 60.0}
+ORACLE = {"kernels": "numpy", "qp_solver": "quadprog"}
+"""The ``*_numpy`` rows: the numpy kernels (the compiled ones' oracle) and the quadprog solver."""
 VECTOR_TARGET = 150.0
 """srb_vector: simulated seconds summed over the robots per wall second, on one core."""
 MEMORY_BACKENDS = ("pybullet", "srb")
@@ -66,10 +70,24 @@ trot's contact patterns, whose QP data the controller keeps)."""
 _MIB = 2.0**20
 
 
-def measure(backend: str, seconds: float, seed: int = 0, repeats: int = 1, progress=None, **options) -> dict:
+def measure(
+    backend: str,
+    seconds: float,
+    seed: int = 0,
+    repeats: int = 1,
+    progress=None,
+    kernels: str = "numba",
+    **options,
+) -> dict:
     """Step ``Panther/Trot-v0`` on ``backend`` for ``seconds`` of simulated time with zero actions,
     ``repeats`` times from the same seeded reset, in one env (``options``: more keyword arguments of
-    the env); the rates of :func:`_rates`. ``progress`` (a tqdm bar) advances after each run."""
+    the env) built and run on ``kernels`` (:mod:`rfmpc.jit`); the rates of :func:`_rates`.
+    ``progress`` (a tqdm bar) advances after each run."""
+    with jit.kernels(kernels):
+        return _measure(backend, seconds, seed, repeats, progress, **options)
+
+
+def _measure(backend: str, seconds: float, seed: int, repeats: int, progress, **options) -> dict:
     env = gymnasium.make(ENV_ID, backend=backend, **options)
     decision_s = env.unwrapped.decision_period_s
     steps = max(1, round(seconds / decision_s))
@@ -205,7 +223,10 @@ def measure_memory(envs_added: int, steps: int, progress=None) -> dict:
 
 def _print_table(results: dict, args: argparse.Namespace) -> None:
     print(f"{'backend':22} {'steps/s':>9} {'sim s / wall s':>15} {'sim s / CPU s':>14} {'target':>7}   runs")
-    rows = (*TARGETS.items(), ("pybullet_ground_truth", None), ("srb_vector", VECTOR_TARGET))
+    rows = (
+        *TARGETS.items(), *((f"{backend}_numpy", None) for backend in TARGETS),
+        ("pybullet_ground_truth", None), ("srb_vector", VECTOR_TARGET),
+    )  # fmt: skip
     for backend, target in rows:
         r = results[backend]
         goal = "" if target is None else f"{target:.1f}"
@@ -217,7 +238,8 @@ def _print_table(results: dict, args: argparse.Namespace) -> None:
         )
     print(
         f"{ENV_ID}, zero action, {args.seconds:g} simulated s per run (per robot), median of "
-        f"{args.repeats}; srb_vector: steps and simulated s summed over its robots, on one core; "
+        f"{args.repeats}; *_numpy: the numpy kernels (the oracle) and quadprog; "
+        f"srb_vector: steps and simulated s summed over its robots, on one core; "
         f"{results['machine']}"
     )
     if "memory" not in results:
@@ -248,11 +270,15 @@ def main(argv: list[str] | None = None) -> None:
     if not 0.0 < args.seconds <= 10.0:
         parser.error("--seconds must be in (0, 10] (one episode)")
     quiet = not sys.stderr.isatty()
-    runs = 4 * args.repeats + (len(MEMORY_BACKENDS) if args.memory else 0)
+    runs = 6 * args.repeats + (len(MEMORY_BACKENDS) if args.memory else 0)
     with tqdm(total=runs, desc="envs.bench", unit="run", leave=False, disable=quiet) as bar:
         results: dict[str, object] = {
             backend: measure(backend, args.seconds, repeats=args.repeats, progress=bar) for backend in TARGETS
         }
+        for backend in TARGETS:
+            results[f"{backend}_numpy"] = measure(
+                backend, args.seconds, repeats=args.repeats, progress=bar, **ORACLE
+            )
         results["pybullet_ground_truth"] = measure(
             "pybullet", args.seconds, repeats=args.repeats, progress=bar, state_source="ground_truth",
             contact_detection="schedule",

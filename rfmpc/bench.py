@@ -147,11 +147,10 @@ VARIANTS = (
     Variant("numba+daqp-warm", "numba", "daqp", (("warm_start", True),)),
     Variant("numba+dual-active-set", "numba", "dual-active-set"),
 )
-"""The implementations timed side by side: numpy kernels (the oracle, and the package's update before
-the compiled kernels) and compiled ones, each with proxsuite (persistent, warm-started), quadprog
-(cold), daqp (cold, or warm-started from the last active set) and the package's own compiled dual
-active-set method."""
-DEFAULT_VARIANT = "numba+daqp"
+"""The implementations timed side by side: numpy kernels (the oracle) and compiled ones, each with
+proxsuite (persistent, warm-started), quadprog (cold), daqp (cold, or warm-started from the last
+active set) and the package's own compiled dual active-set method."""
+DEFAULT_VARIANT = "numba+dual-active-set"
 """What :class:`rfmpc.mpc.RFMPC` and the environments use by default."""
 
 
