@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -50,11 +51,15 @@ def warm_up() -> float:
     return time.perf_counter() - start
 
 
+def run_command(prog: str, description: str, warm: Callable[[], float], argv: list[str] | None) -> None:
+    """A warm-up command line: no options; runs ``warm`` and prints the seconds it took."""
+    argparse.ArgumentParser(prog=prog, description=description).parse_args(argv)
+    print(f"compiled kernels ready in {warm():.1f} s (numba's on-disk cache holds them from now on)")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(prog="python -m rfmpc.warmup", description=__doc__.splitlines()[0])
-    parser.parse_args(argv)
-    print(f"compiled kernels ready in {warm_up():.1f} s (numba's on-disk cache holds them from now on)")
+    run_command("python -m rfmpc.warmup", __doc__.splitlines()[0], warm_up, argv)
 
 
 if __name__ == "__main__":
