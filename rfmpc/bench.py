@@ -113,10 +113,14 @@ def _percentiles_us(samples_s: list[float]) -> tuple[float, float]:
     return float(np.percentile(values, 50)), float(np.percentile(values, 99))
 
 
-def _timed(update, points: list[OperatingPoint]) -> tuple[list[float], np.ndarray]:
-    """Wall time [s] of ``update(point)`` per point, and the (K, 4, 3) forces it returned."""
+def _timed(update, points: list[OperatingPoint], prepare=None) -> tuple[list[float], np.ndarray]:
+    """Wall time [s] of ``update(point)`` per point, and the (K, 4, 3) forces it returned.
+
+    ``prepare(point)``, if given, runs before each update, outside the timing."""
     times, forces = [], []
     for point in points:
+        if prepare is not None:
+            prepare(point)
         start = time.perf_counter()
         forces.append(update(point))
         times.append(time.perf_counter() - start)
@@ -171,8 +175,9 @@ def time_variant(variant: Variant, config: MPCConfig, points: list[OperatingPoin
     """Per-stage and total wall times of ``variant`` over ``points`` (two passes, fresh solvers).
 
     The first pass times the stages one by one (linearize; build = linearize + condense + constraints;
-    solve), the second the whole :meth:`RFMPC.update` (input checks and result included); both
-    replay the recorded u_op, so every tick solves the recorded problem.
+    solve), the second the whole :meth:`RFMPC.update` (input checks and result included), which for
+    the default variant is one fused compiled call and so takes less than build + solve; both
+    replay the recorded u_op (set outside the timing), so every tick solves the recorded problem.
     """
     staged, whole = variant.mpc(config), variant.mpc(config)
     linearize, build, solve, iterations = [], [], [], []
@@ -187,12 +192,10 @@ def time_variant(variant: Variant, config: MPCConfig, points: list[OperatingPoin
         iterations.append(output.iterations)
 
     def update(point: OperatingPoint) -> np.ndarray:
-        if not np.array_equal(whole.u_op, point.u_op):  # the replay reproduces the recording exactly
-            whole.reset(point.u_op)
         result = whole.update(point.state, point.p_feet_world, point.reference)
         return result.forces_world if result.ok else np.full((4, 3), np.nan)
 
-    total, forces = _timed(update, points)
+    total, forces = _timed(update, points, prepare=lambda point: whole.reset(point.u_op))
     total_p50, total_p99 = _percentiles_us(total)
     return {
         "linearize_p50_us": round(_percentiles_us(linearize)[0], 1),

@@ -66,9 +66,9 @@ def njit(function=None, *, reassociate: bool = False):
     differ from the numpy oracle's in the last bits, and the same machine still gives the same bits
     for the same data. Use it only where no decision hangs on the exact order of an operation.
 
-    numba keys its cache on the kernel's own source file: after changing a constant a kernel takes
-    from another module, or these flags, delete the cached ``*.nbi``/``*.nbc`` files in
-    ``__pycache__``.
+    numba keys its cache on the kernel's own source file: after changing a constant or a kernel
+    that a kernel takes from another module, or these flags, delete the cached ``*.nbi``/``*.nbc``
+    files in ``__pycache__``.
     """
     options = {"cache": True, "nogil": True, "fastmath": {"reassoc", "contract"} if reassociate else False}
     if function is None:

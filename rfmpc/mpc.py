@@ -23,7 +23,14 @@ from rfmpc.linearize import AffineModelWorkspace, chart_transition
 from rfmpc.qp import CondensedQP, CondensedQPBuilder
 from rfmpc.reference import HorizonReference
 from rfmpc.robot import GRAVITY_MPS2, PANTHER, RobotParams
-from rfmpc.solvers import DEFAULT_SOLVER, QPSolver, QPStatus, make_solver
+from rfmpc.solvers import (
+    DEFAULT_SOLVER,
+    DUAL_ACTIVE_SET_STATUS,
+    DualActiveSetSolver,
+    QPSolver,
+    QPStatus,
+    make_solver,
+)
 from rfmpc.srb import BodyState
 
 
@@ -40,7 +47,8 @@ class MPCResult:
         chart_rotations: (N, 3, 3) the rotation each predicted xi_k is expressed about; None for
             the Euler-angle baseline, whose states hold Z-Y-X angles instead of xi.
         iterations: solver iterations (-1 where the backend does not say).
-        solve_time_s: time in the QP solver [s]; total_time_s: linearize + build + solve [s].
+        solve_time_s: time in the QP solver [s] (where the update runs as one compiled call, that
+            call's time, build included); total_time_s: linearize + build + solve [s].
     """
 
     status: QPStatus
@@ -215,13 +223,19 @@ class ConvexMPC:
         )
 
 
+_FUSED_STATUS = {**DUAL_ACTIVE_SET_STATUS, qp_kernels.UPDATE_INVALID_INPUT: QPStatus.INVALID_INPUT}
+"""QPStatus of each code of :func:`rfmpc.qp_kernels.operating_point_update` (others: FAILED)."""
+
+
 class RFMPC(ConvexMPC):
     """The RF-MPC controller of the paper: rotation-matrix SRB model, variation-based linearization.
 
     ``config.linearization`` picks scheme 2 (about the operating point, default) or scheme 1
-    (about the reference); see :class:`ConvexMPC` for the arguments. Scheme 2 runs as one compiled
-    call (:func:`rfmpc.qp_kernels.operating_point_qp`) when the compiled kernels are in force at
-    construction (:mod:`rfmpc.jit`), the numpy code otherwise; scheme 1 always runs in numpy.
+    (about the reference); see :class:`ConvexMPC` for the arguments. With the compiled kernels in
+    force at construction (:mod:`rfmpc.jit`), scheme 2 builds its QP in one compiled call
+    (:func:`rfmpc.qp_kernels.operating_point_qp`), and with the default solver the whole update
+    (checks, build, solve, plan) is one call (:func:`rfmpc.qp_kernels.operating_point_update`);
+    the numpy code runs otherwise. Scheme 1 always runs in numpy.
     """
 
     def __init__(
@@ -229,6 +243,47 @@ class RFMPC(ConvexMPC):
     ):
         super().__init__(config, robot, solver)
         self._model = AffineModelWorkspace(robot.mass_kg, robot.inertia_matrix, config.dt_pred_s)
+        self._fused = (
+            self._compiled
+            and config.linearization is Linearization.OPERATING_POINT
+            and isinstance(self.solver, DualActiveSetSolver)
+        )
+        self._leg_step_rows = self._builder.leg_step_rows
+
+    def update(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> MPCResult:
+        """One MPC tick (see :meth:`ConvexMPC.update`), as one compiled call where it can be."""
+        if not self._fused:
+            return super().update(state, p_feet_world, reference)
+        start = time.perf_counter()
+        self._check_inputs(state, p_feet_world, reference)
+        config, model = self.config, self._model
+        q_diag, r_diag = self._builder.stage_weights
+        code, steps, plan, predicted = qp_kernels.operating_point_update(
+            state.R_world_from_body, state.omega_body, state.p_com_world, state.v_com_world, self._u_op,
+            p_feet_world, reference.R_world_from_body, reference.p_com_world, reference.v_com_world,
+            reference.omega_body, reference.forces_world.reshape(-1), reference.contact, model.mass,
+            model.inertia, model.dt_inertia_inv, model.dt, model.gravity_dt, config.fz_max_factor,
+            config.force_constraint is ForceConstraint.PYRAMID, q_diag, r_diag, self._leg_step_rows,
+            self.solver.max_iter, model.A, model.B, model.d,
+        )  # fmt: skip
+        elapsed = time.perf_counter() - start
+        if code != qp_kernels.UPDATE_SOLVED:
+            return self._fallback(reference, _FUSED_STATUS.get(code, QPStatus.FAILED), elapsed, steps, start)
+        n = config.horizon
+        plan = plan.reshape(n, 4, 3)
+        self._u_op[:] = plan[0]
+        charts = np.empty((n, 3, 3))
+        charts[:] = state.R_world_from_body
+        return MPCResult(
+            status=QPStatus.SOLVED,
+            forces_world=plan[0].copy(),
+            planned_forces_world=plan,
+            predicted_states=predicted.reshape(n, 12),
+            chart_rotations=charts,
+            iterations=steps,
+            solve_time_s=elapsed,
+            total_time_s=time.perf_counter() - start,
+        )
 
     def _build(
         self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference

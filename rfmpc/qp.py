@@ -216,6 +216,17 @@ class CondensedQPBuilder:
         return self.assemble(pattern.force_index, hessian, gradient, s, free_flat.copy(), fz_max[active])
 
     @property
+    def leg_step_rows(self) -> np.ndarray:
+        """(r, 5) one stance leg-step's constraint rows: force coefficients (3), lower and upper bound.
+
+        Pyramid mode (r = 5): four friction rows, then u_z with lower bound ``fz_min_N`` and an
+        upper bound that each leg-step takes from its reference force (the 0 here is a placeholder).
+        Box mode (r = 3): |u_j| <= ``force_box_N``.
+        """
+        matrix, lower, upper = self._constraint_data(1)
+        return np.column_stack([matrix, lower, upper])
+
+    @property
     def stage_weights(self) -> tuple[np.ndarray, np.ndarray]:
         """(12N,) state weights gamma^k Q (terminal gamma^(N-1) Q_f) and (12N,) force weights gamma^k R."""
         return self._q_diag, self._r_diag

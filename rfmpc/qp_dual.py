@@ -30,8 +30,12 @@ _ZERO_STEP = 1e-14  # a primal direction with z^T n at or below this (relative) 
 
 
 @njit(reassociate=True)
-def _cholesky_inverse_transpose(H: np.ndarray) -> tuple[np.ndarray, bool]:
-    """J = L^-T for H = L L^T (upper triangular (n, n)); False when H is not positive definite."""
+def _cholesky_inverse(H: np.ndarray) -> tuple[np.ndarray, bool]:
+    """L^-1 for H = L L^T (lower triangular (n, n)); False when H is not positive definite.
+
+    L^-1 is J^T for the method's J = L^-T: its rows are J's columns, the vectors the Givens
+    rotations act on.
+    """
     n = H.shape[0]
     L = np.zeros((n, n))
     for j in range(n):
@@ -47,19 +51,18 @@ def _cholesky_inverse_transpose(H: np.ndarray) -> tuple[np.ndarray, bool]:
             for k in range(j):
                 total -= L[i, k] * L[j, k]
             L[i, j] = total / diagonal
-    # Solve L^T J = I row by row from the bottom (axpy on contiguous rows): J is upper triangular.
-    J = np.zeros((n, n))
-    for i in range(n - 1, -1, -1):
-        J[i, i] = 1.0
-        for k in range(i + 1, n):
-            factor = L[k, i]
-            if factor != 0.0:
-                for col in range(k, n):
-                    J[i, col] -= factor * J[k, col]
+    # Forward substitution L M = I row by row (axpy on contiguous row prefixes): M lower triangular.
+    M = np.zeros((n, n))
+    for i in range(n):
+        M[i, i] = 1.0
+        for k in range(i):
+            factor = L[i, k]
+            for col in range(k + 1):
+                M[i, col] -= factor * M[k, col]
         inverse_diagonal = 1.0 / L[i, i]
-        for col in range(i, n):
-            J[i, col] *= inverse_diagonal
-    return J, True
+        for col in range(i + 1):
+            M[i, col] *= inverse_diagonal
+    return M, True
 
 
 @njit(reassociate=True)
@@ -87,10 +90,6 @@ def solve_dual_active_set(
         x is meaningful only when solved) and the number of active-set steps.
     """
     n, m = H.shape[0], C.shape[0]
-    x = np.zeros(n)
-    for i in range(m):
-        if lower[i] > upper[i]:
-            return x, INFEASIBLE, 0
     # C's nonzeros by row (the MPC's rows touch one leg-step's three forces).
     row_start = np.zeros(m + 1, dtype=np.int64)
     columns = np.empty(m * n, dtype=np.int64)
@@ -102,6 +101,28 @@ def solve_dual_active_set(
                 columns[count], values[count] = k, C[i, k]
                 count += 1
         row_start[i + 1] = count
+    return solve_sparse_rows(H, g, row_start, columns, values, lower, upper, max_iter)
+
+
+@njit(reassociate=True)
+def solve_sparse_rows(
+    H: np.ndarray,
+    g: np.ndarray,
+    row_start: np.ndarray,
+    columns: np.ndarray,
+    values: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    max_iter: int,
+) -> tuple[np.ndarray, int, int]:
+    """:func:`solve_dual_active_set` with C given by rows: row i's nonzeros are
+    ``values[row_start[i]:row_start[i + 1]]`` in ``columns[...]`` (compressed sparse rows, (m + 1,),
+    (nnz,), (nnz,))."""
+    n, m = H.shape[0], lower.shape[0]
+    x = np.zeros(n)
+    for i in range(m):
+        if lower[i] > upper[i]:
+            return x, INFEASIBLE, 0
     # One-sided rows sign * C[row] x >= bound.
     rows = np.empty(2 * m, dtype=np.int64)
     signs = np.empty(2 * m)
@@ -114,22 +135,20 @@ def solve_dual_active_set(
         if lower[i] > -_NO_BOUND:
             rows[n_constraints], signs[n_constraints], bounds[n_constraints] = i, 1.0, lower[i]
             n_constraints += 1
-    J, positive_definite = _cholesky_inverse_transpose(H)
+    Jt, positive_definite = _cholesky_inverse(H)  # J^T: J's columns as contiguous rows
     if not positive_definite:
         return x, NOT_CONVEX, 0
     # Unconstrained minimum x = -J J^T g.
     jt_g = np.zeros(n)
     for j in range(n):
         total = 0.0
-        for k in range(j + 1):  # J upper triangular
-            total += J[k, j] * g[k]
+        for k in range(j + 1):  # J^T lower triangular
+            total += Jt[j, k] * g[k]
         jt_g[j] = total
-    for i in range(n):
-        total = 0.0
-        for j in range(i, n):
-            total += J[i, j] * jt_g[j]
-        x[i] = -total
-    Jt = np.ascontiguousarray(J.T)  # J's columns as contiguous rows: the rotations act on them
+    for j in range(n):
+        factor = jt_g[j]
+        for i in range(j + 1):
+            x[i] -= Jt[j, i] * factor
     R = np.zeros((n, n))
     active = np.empty(n, dtype=np.int64)
     is_active = np.zeros(n_constraints, dtype=np.bool_)

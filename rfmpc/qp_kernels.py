@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import literal_unroll
 
+from rfmpc import qp_dual
 from rfmpc.jit import njit
 from rfmpc.qp import ZERO_FORCE_N
 from rfmpc.so3 import AXIS_FROM_SKEW_MIN_SIN, SMALL_ANGLE_RAD
@@ -355,3 +356,105 @@ def operating_point_qp(
     c, x0, x_ref = operating_point_targets(R, omega, p, v, u_op, B, d, R_ref, p_ref, v_ref, omega_ref)
     hessian, gradient, prediction, free = condense_lti(A, B, c, x0, x_ref, u_ref, q_diag, r_diag, force_index)
     return hessian, gradient, prediction, free, force_index, fz_bounds[:n_stance].copy()
+
+
+UPDATE_SOLVED, UPDATE_INVALID_INPUT, UPDATE_NON_FINITE_QP = 0, -1, -2
+"""Codes of :func:`operating_point_update` besides the solver's own (:mod:`rfmpc.qp_dual`)."""
+
+
+@njit(reassociate=True)
+def _leg_step_rows(
+    n_stance: int, leg_rows: np.ndarray, fz_upper: np.ndarray, pyramid: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The constraints of ``n_stance`` leg-steps as compressed sparse rows, with their bounds.
+
+    ``leg_rows`` (r, 5) holds one leg-step's rows: the coefficients of its force (3), then the
+    lower and upper bound. In pyramid mode the last row is u_z <= bound, taken from ``fz_upper``.
+    """
+    per_leg = leg_rows.shape[0]
+    m = per_leg * n_stance
+    row_start = np.zeros(m + 1, dtype=np.int64)
+    columns = np.empty(3 * m, dtype=np.int64)
+    values = np.empty(3 * m)
+    lower = np.empty(m)
+    upper = np.empty(m)
+    count = 0
+    for i in range(n_stance):
+        for r in range(per_leg):
+            row = per_leg * i + r
+            for j in range(3):
+                if leg_rows[r, j] != 0.0:
+                    columns[count], values[count] = 3 * i + j, leg_rows[r, j]
+                    count += 1
+            row_start[row + 1] = count
+            lower[row] = leg_rows[r, 3]
+            upper[row] = fz_upper[i] if pyramid and r == per_leg - 1 else leg_rows[r, 4]
+    return row_start, columns, values, lower, upper
+
+
+@njit(reassociate=True)
+def operating_point_update(
+    R: np.ndarray,
+    omega: np.ndarray,
+    p: np.ndarray,
+    v: np.ndarray,
+    u_op: np.ndarray,
+    p_feet: np.ndarray,
+    R_ref: np.ndarray,
+    p_ref: np.ndarray,
+    v_ref: np.ndarray,
+    omega_ref: np.ndarray,
+    u_ref: np.ndarray,
+    contact: np.ndarray,
+    mass: float,
+    inertia: np.ndarray,
+    dt_inv_inertia: np.ndarray,
+    dt: float,
+    gravity_dt: np.ndarray,
+    fz_max_factor: float,
+    pyramid: bool,
+    q_diag: np.ndarray,
+    r_diag: np.ndarray,
+    leg_rows: np.ndarray,
+    max_iter: int,
+    A: np.ndarray,
+    B: np.ndarray,
+    d: np.ndarray,
+) -> tuple[int, int, np.ndarray, np.ndarray]:
+    """One whole scheme-2 update: input check, :func:`operating_point_qp`, and the solve.
+
+    The arguments are those of :func:`operating_point_qp` (``contact`` moved up), plus the
+    constraints of one leg-step ``leg_rows`` (r, 5) (see :func:`_leg_step_rows`) and the solver's
+    step cap. The QP is solved by :func:`rfmpc.qp_dual.solve_sparse_rows`.
+
+    Returns:
+        code: :data:`UPDATE_SOLVED`, :data:`UPDATE_INVALID_INPUT` (a non-finite input),
+        :data:`UPDATE_NON_FINITE_QP`, or the solver's failure status (:mod:`rfmpc.qp_dual`);
+        active-set steps; the (N*12,) force plan in {S} [N], zero on eliminated leg-steps; the
+        (12N,) predicted states x_1..x_N. The last two are meaningful only when solved.
+    """
+    n_steps = contact.shape[0]
+    plan = np.zeros(12 * n_steps)
+    predicted = np.zeros(12 * n_steps)
+    if not all_finite(R, omega, p, v, p_feet, R_ref, p_ref, v_ref, omega_ref, u_ref):
+        return UPDATE_INVALID_INPUT, -1, plan, predicted
+    hessian, gradient, prediction, free, force_index, fz_upper = operating_point_qp(
+        R, omega, p, v, u_op, p_feet, R_ref, p_ref, v_ref, omega_ref, u_ref, mass, inertia,
+        dt_inv_inertia, dt, gravity_dt, contact, fz_max_factor, pyramid, q_diag, r_diag, A, B, d,
+    )  # fmt: skip
+    if not all_finite(hessian, gradient, prediction, free):
+        return UPDATE_NON_FINITE_QP, -1, plan, predicted
+    rows = _leg_step_rows(fz_upper.shape[0], leg_rows, fz_upper, pyramid)
+    x, status, steps = qp_dual.solve_sparse_rows(hessian, gradient, *rows, max_iter)
+    if status != qp_dual.SOLVED:
+        return status, steps, plan, predicted
+    if not all_finite(x):
+        return UPDATE_NON_FINITE_QP, steps, plan, predicted
+    for j in range(force_index.shape[0]):
+        plan[force_index[j]] = x[j]
+    for i in range(predicted.shape[0]):
+        total = free[i]
+        for j in range(x.shape[0]):
+            total += prediction[i, j] * x[j]
+        predicted[i] = total
+    return UPDATE_SOLVED, steps, plan, predicted

@@ -313,12 +313,13 @@ class DaqpSolver:
         return SolverOutput(None, status, iterations, time.perf_counter() - start)
 
 
-_DUAL_STATUS = {
+DUAL_ACTIVE_SET_STATUS = {
     qp_dual.SOLVED: QPStatus.SOLVED,
     qp_dual.INFEASIBLE: QPStatus.INFEASIBLE,
     qp_dual.MAX_ITER: QPStatus.MAX_ITER,
     qp_dual.NOT_CONVEX: QPStatus.FAILED,
 }
+""":class:`QPStatus` of each status code of :mod:`rfmpc.qp_dual`."""
 
 
 class DualActiveSetSolver:
@@ -342,7 +343,7 @@ class DualActiveSetSolver:
         """Solve ``qp``; infeasible or failed problems give a status, never an exception."""
         start = time.perf_counter()
         x, code, steps = qp_dual.solve_dual_active_set(qp.H, qp.g, qp.C, qp.l, qp.u, self.max_iter)
-        status = _DUAL_STATUS[code]
+        status = DUAL_ACTIVE_SET_STATUS[code]
         if status is QPStatus.SOLVED and not np.isfinite(x).all():
             status = QPStatus.FAILED
         return SolverOutput(

@@ -4,8 +4,7 @@ import subprocess
 import sys
 
 KERNELS = {
-    "rfmpc.qp_kernels": ["operating_point_qp", "all_finite"],
-    "rfmpc.qp_dual": ["solve_dual_active_set"],
+    "rfmpc.qp_kernels": ["operating_point_update"],
     "rfmpc.srb_kernels": ["held_step", "joint_angles"],
     "rfmpc.leg_kernels": ["feet_world", "leg_torques", "complementary_filter", "knee_momentum_residual"],
 }

@@ -155,7 +155,7 @@ def test_schemes_coincide_when_the_state_is_on_the_reference():
 def test_infeasible_problem_reports_failure_keeps_u_op_and_returns_finite_forces():
     # A minimum normal force above the maximum (3 u_d,z = 40.5 N on four legs) cannot be met.
     config = replace(SIM_POSE, fz_min_N=50.0)
-    for solver in ("proxsuite", "quadprog", "clarabel"):
+    for solver in ("proxsuite", "quadprog", "clarabel", "dual-active-set"):
         mpc = RFMPC(config, solver=solver)
         u_op_before = mpc.u_op
         reference = pose_reference([0.0, 0.0, 0.2], np.eye(3), all_stance(config), PANTHER)
@@ -240,7 +240,7 @@ def test_predicted_states_follow_the_linear_model():
     )
 
 
-@pytest.mark.parametrize("solver", ["quadprog", "proxsuite"])
+@pytest.mark.parametrize("solver", ["quadprog", "proxsuite", "dual-active-set"])
 def test_a_problem_that_overflows_is_reported_failed_and_leaves_u_op(solver):
     """Weights of 1e300 overflow H: whatever the solver returns, the tick is not "solved"."""
     config = replace(SIM_POSE, q=(1e300,) * 12, q_terminal=(1e300,) * 12)

@@ -56,11 +56,14 @@ def _pair(config, solver):
 
 
 @pytest.mark.parametrize("horizon", [6, 10])
-@pytest.mark.parametrize("solver", ["daqp", "quadprog"])
+@pytest.mark.parametrize("solver", ["daqp", "quadprog", "dual-active-set"])
 def test_compiled_update_gives_the_oracles_forces_on_the_benchmark_trot(horizon, solver):
-    """The 300 operating points of ``rfmpc.bench``: same QP to rounding, same forces within 1e-9 N."""
+    """The 300 operating points of ``rfmpc.bench``: same QP to rounding, same forces within 1e-9 N.
+
+    With the dual active-set solver the compiled update is one fused call (build and solve)."""
     config = replace(SIM_TROT_WALK, horizon=horizon)
     oracle, compiled = _pair(config, solver)
+    assert compiled._fused == (solver == "dual-active-set") and not oracle._fused
     for point in trot_operating_points(config, 300):
         for mpc in (oracle, compiled):
             mpc.reset(point.u_op)
@@ -98,3 +101,11 @@ def test_compiled_update_eliminates_the_same_leg_steps_in_a_bound(force_constrai
         assert actual.n_stance == 2 * config.horizon - 2
     else:
         assert actual.n_stance == 2 * config.horizon
+    oracle, fused = _pair(config, "dual-active-set")
+    results = []
+    for mpc in (oracle, fused):
+        mpc.reset(point.u_op)
+        results.append(mpc.update(point.state, point.p_feet_world, reference))
+    assert all(result.ok for result in results)
+    np.testing.assert_allclose(results[1].planned_forces_world, results[0].planned_forces_world, atol=1e-9)
+    np.testing.assert_allclose(results[1].predicted_states, results[0].predicted_states, atol=1e-9)
