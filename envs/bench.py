@@ -3,7 +3,7 @@ resident memory an env adds and gains over a long run.
 
 ``python -m envs.bench [--json] [--seconds S] [--repeats R] [--vector-envs K] [--memory]`` runs
 ``Panther/Trot-v0`` with the zero action (the pure RF-MPC baseline) on each backend in this one
-process, after one warm-up episode start:
+process, after an untimed warm-up second of each env (numba loads its kernels at their first call):
 
 * pybullet: the full stack of the robot - multibody physics at 1 kHz, the IMU + leg-kinematics
   estimator, observer-detected touchdowns, RF-MPC at 250 Hz with the Table II experiment gains,
@@ -63,6 +63,9 @@ ORACLE = {"kernels": "numpy", "qp_solver": "quadprog"}
 """The ``*_numpy`` rows: the numpy kernels (the compiled ones' oracle) and the quadprog solver."""
 VECTOR_TARGET = 150.0
 """srb_vector: simulated seconds summed over the robots per wall second, on one core."""
+WARMUP_S = 1.0
+"""Simulated seconds each env runs untimed before its timed runs: numba loads (or compiles) a
+kernel at its first call, and the first second of a trot calls every kernel of the timed runs."""
 MEMORY_BACKENDS = ("pybullet", "srb")
 ADDED_ENV_DECISIONS = 50
 """Decisions each env added for the RSS per env runs (2 s: past the start-up stance, through the
@@ -92,6 +95,9 @@ def _measure(backend: str, seconds: float, seed: int, repeats: int, progress, **
     decision_s = env.unwrapped.decision_period_s
     steps = max(1, round(seconds / decision_s))
     action = np.zeros(env.action_space.shape, dtype=np.float32)
+    env.reset(seed=seed)
+    for _ in range(min(steps, round(WARMUP_S / decision_s))):
+        env.step(action)
     walls, cpus = [], []
     for _ in range(repeats):
         env.reset(seed=seed)
@@ -116,6 +122,9 @@ def measure_vector(num_envs: int, seconds: float, seed: int = 0, repeats: int = 
     decision_s = vec.envs[0].decision_period_s
     steps = max(1, round(seconds / decision_s))
     actions = np.zeros(vec.action_space.shape, dtype=np.float32)
+    vec.reset(seed=seed)
+    for _ in range(min(steps, round(WARMUP_S / decision_s))):
+        vec.step(actions)
     walls, cpus = [], []
     for _ in range(repeats):
         vec.reset(seed=seed)
@@ -257,7 +266,8 @@ def _print_table(results: dict, args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(prog="python -m envs.bench", description=__doc__.splitlines()[0])
+    summary = " ".join(__doc__.split("\n\n")[0].split())
+    parser = argparse.ArgumentParser(prog="python -m envs.bench", description=summary)
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--seconds", type=float, default=8.0, help="simulated seconds per backend (<= 10)")
     count = int_at_least(1)
