@@ -6,7 +6,9 @@ operating points with two-foot stance and four-foot overlaps. It then replays th
 N = 10, through
 
 - :class:`rfmpc.mpc.RFMPC` in each of :data:`VARIANTS`: numpy or compiled kernels (:mod:`rfmpc.jit`),
-  with proxsuite, quadprog or daqp, timing each stage (linearize, build, solve) and the whole update;
+  with proxsuite, quadprog, daqp or the package's dual active-set method, timing each stage
+  (linearize, build, solve) and the whole update, every point through every variant in turn (on a
+  shared host whose speed drifts, the variants' ratios then hold while their absolute times move);
 - naive: the authors' pipeline, a sparse QP rebuilt from scratch (:mod:`rfmpc.qp_sparse`) and
   solved cold by Clarabel through ``qpsolvers.solve_qp`` (interior point, like their qpSWIFT),
 
@@ -113,14 +115,10 @@ def _percentiles_us(samples_s: list[float]) -> tuple[float, float]:
     return float(np.percentile(values, 50)), float(np.percentile(values, 99))
 
 
-def _timed(update, points: list[OperatingPoint], prepare=None) -> tuple[list[float], np.ndarray]:
-    """Wall time [s] of ``update(point)`` per point, and the (K, 4, 3) forces it returned.
-
-    ``prepare(point)``, if given, runs before each update, outside the timing."""
+def _timed(update, points: list[OperatingPoint]) -> tuple[list[float], np.ndarray]:
+    """Wall time [s] of ``update(point)`` per point, and the (K, 4, 3) forces it returned."""
     times, forces = [], []
     for point in points:
-        if prepare is not None:
-            prepare(point)
         start = time.perf_counter()
         forces.append(update(point))
         times.append(time.perf_counter() - start)
@@ -171,56 +169,67 @@ def _linearize_time(mpc: RFMPC, point: OperatingPoint) -> float:
     return time.perf_counter() - start
 
 
-def time_variant(variant: Variant, config: MPCConfig, points: list[OperatingPoint]) -> dict:
-    """Per-stage and total wall times of ``variant`` over ``points`` (two passes, fresh solvers).
+def time_variants(variants: tuple[Variant, ...], config: MPCConfig, points: list[OperatingPoint]) -> dict:
+    """Per-stage and total wall times of each of ``variants`` over ``points``, interleaved.
 
-    The first pass times the stages one by one (linearize; build = linearize + condense + constraints;
-    solve), the second the whole :meth:`RFMPC.update` (input checks and result included), which for
-    the default variant is one fused compiled call and so takes less than build + solve; both
-    replay the recorded u_op (set outside the timing), so every tick solves the recorded problem.
+    Every point is run through every variant before the next point, so that a host whose speed
+    drifts during the run slows all variants alike. Two passes, fresh solvers: the first times the
+    stages one by one (linearize; build = linearize + condense + constraints; solve), the second the
+    whole :meth:`RFMPC.update` (input checks and result included), which for the default variant is
+    one fused compiled call and so takes less than build + solve. Both replay the recorded u_op (set
+    outside the timing), so every tick solves the recorded problem. Returns a row per variant name.
     """
-    staged, whole = variant.mpc(config), variant.mpc(config)
-    linearize, build, solve, iterations = [], [], [], []
+    names = [variant.name for variant in variants]
+    staged = {variant.name: variant.mpc(config) for variant in variants}
+    whole = {variant.name: variant.mpc(config) for variant in variants}
+    samples = {name: {key: [] for key in ("linearize", "build", "solve", "iterations")} for name in names}
     for point in points:
-        staged.reset(point.u_op)
-        linearize.append(_linearize_time(staged, point))
-        start = time.perf_counter()
-        qp, _ = staged._build(point.state, point.p_feet_world, point.reference)
-        build.append(time.perf_counter() - start)
-        output = staged.solver.solve(qp)
-        solve.append(output.solve_time_s)
-        iterations.append(output.iterations)
-
-    def update(point: OperatingPoint) -> np.ndarray:
-        result = whole.update(point.state, point.p_feet_world, point.reference)
-        return result.forces_world if result.ok else np.full((4, 3), np.nan)
-
-    total, forces = _timed(update, points, prepare=lambda point: whole.reset(point.u_op))
-    total_p50, total_p99 = _percentiles_us(total)
-    return {
-        "linearize_p50_us": round(_percentiles_us(linearize)[0], 1),
-        "build_p50_us": round(_percentiles_us(build)[0], 1),
-        "solve_p50_us": round(_percentiles_us(solve)[0], 1),
-        "total_p50_us": round(total_p50, 1),
-        "total_p99_us": round(total_p99, 1),
-        "mean_iterations": round(float(np.mean(iterations)), 2),
-        "forces": forces,
-    }
+        for name, mpc in staged.items():
+            row = samples[name]
+            mpc.reset(point.u_op)
+            row["linearize"].append(_linearize_time(mpc, point))
+            start = time.perf_counter()
+            qp, _ = mpc._build(point.state, point.p_feet_world, point.reference)
+            row["build"].append(time.perf_counter() - start)
+            output = mpc.solver.solve(qp)
+            row["solve"].append(output.solve_time_s)
+            row["iterations"].append(output.iterations)
+    totals = {name: [] for name in names}
+    forces = {name: [] for name in names}
+    for point in points:
+        for name, mpc in whole.items():
+            mpc.reset(point.u_op)
+            start = time.perf_counter()
+            result = mpc.update(point.state, point.p_feet_world, point.reference)
+            totals[name].append(time.perf_counter() - start)
+            forces[name].append(result.forces_world if result.ok else np.full((4, 3), np.nan))
+    rows = {}
+    for name in names:
+        row = samples[name]
+        total_p50, total_p99 = _percentiles_us(totals[name])
+        rows[name] = {
+            "linearize_p50_us": round(_percentiles_us(row["linearize"])[0], 1),
+            "build_p50_us": round(_percentiles_us(row["build"])[0], 1),
+            "solve_p50_us": round(_percentiles_us(row["solve"])[0], 1),
+            "total_p50_us": round(total_p50, 1),
+            "total_p99_us": round(total_p99, 1),
+            "mean_iterations": round(float(np.mean(row["iterations"])), 2),
+            "forces": np.asarray(forces[name]),
+        }
+    return rows
 
 
 def benchmark_horizon(horizon: int, ticks: int, progress: Progress | None = None) -> dict:
     """Time every variant and the naive pipeline over the same ``ticks`` operating points at horizon
-    N (``progress`` advances once per stage: the trot, each variant, naive, naive at default
+    N (``progress`` advances once per stage: the trot, the variants, naive, naive at default
     tolerances)."""
     config = replace(SIM_TROT_WALK, horizon=horizon)
     points = trot_operating_points(config, ticks)
     stage = progress.update if progress is not None else lambda note: None
     for variant in VARIANTS:  # compile (or load the cache of) the kernels outside the timing
         variant.mpc(config).update(points[0].state, points[0].p_feet_world, points[0].reference)
-    variants = {}
-    for variant in VARIANTS:
-        stage(f"N{horizon}: {variant.name}")
-        variants[variant.name] = time_variant(variant, config, points)
+    stage(f"N{horizon}: {len(VARIANTS)} implementations, interleaved")
+    variants = time_variants(VARIANTS, config, points)
     stage(f"N{horizon}: naive")
     naive_s, naive_forces = _timed(lambda p: naive_update(config, p, **CLARABEL_AGREEMENT_OPTIONS), points)
     stage(f"N{horizon}: naive at default tolerances")
@@ -256,7 +265,7 @@ that long to pass both stance patterns many times."""
 
 def measure(ticks: int) -> dict:
     """Both horizons over ``ticks`` operating points, and the machine (the ``--json`` object)."""
-    with Progress(2 * (len(VARIANTS) + 3), "rfmpc.bench") as progress:
+    with Progress(2 * 4, "rfmpc.bench") as progress:
         results: dict = {f"N{n}": benchmark_horizon(n, ticks, progress) for n in (6, 10)}
     results["machine"] = f"{platform.processor() or platform.machine()}, {platform.python_version()}"
     return results
