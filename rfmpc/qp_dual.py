@@ -4,8 +4,9 @@ Solves min 1/2 x^T H x + g^T x  s.t.  l <= C x <= u for a symmetric positive def
 of D. Goldfarb and A. Idnani (Math. Programming 27, 1983) that quadprog also implements: start at
 the unconstrained minimum, add the most violated constraint, and keep the active set's
 multipliers non-negative by dropping constraints on the way, with the factorisation
-J = L^-T Q (H = L L^T, L^-1 N_A = Q [R; 0]) updated by Givens rotations. Each step costs O(n^2),
-the start one Cholesky factorisation and one triangular inverse, O(n^3 / 3) together.
+J = L^-T Q (H = L L^T, L^-1 N_A = Q [R; 0]) updated by a Householder reflection when a constraint
+is added and by Givens rotations when one is dropped. Each step costs O(n^2), the start one
+Cholesky factorisation and one triangular inverse, O(n^3 / 2) together.
 
 Compiled with numba as one call, it avoids the per-call costs of a general-purpose solver's
 Python interface, and it exploits what the MPC's QPs look like: most ticks end with a handful of
@@ -72,6 +73,45 @@ def _rotate_rows(Jt: np.ndarray, a: int, b: int, c: float, s: float) -> None:
         left, right = Jt[a, i], Jt[b, i]
         Jt[a, i] = c * left + s * right
         Jt[b, i] = -s * left + c * right
+
+
+@njit(reassociate=True)
+def _reflect_onto_first(Jt: np.ndarray, d: np.ndarray, q: int, w: np.ndarray) -> None:
+    """Householder reflection of J's columns q.. (rows of Jt) that maps d[q:] onto d[q] e_q.
+
+    d = J^T n becomes (d[:q], ||d[q:]||, 0, ...): the sign is chosen so that R's new diagonal is
+    positive. ``w`` is an (n,) workspace. d[q:] must not be zero.
+    """
+    n = d.shape[0]
+    norm = 0.0
+    for j in range(q, n):
+        norm += d[j] * d[j]
+    norm = math.sqrt(norm)
+    alpha = -norm if d[q] >= 0.0 else norm  # H d2 = alpha e_q, with no cancellation in v_q
+    v_q = d[q] - alpha
+    beta = 1.0 / (alpha * (alpha - d[q]))  # 2 / (v^T v)
+    # Jt2 <- (I - beta v v^T) Jt2: w = v^T Jt2, then Jt[j] -= beta v_j w (rows with v_j != 0 only).
+    for k in range(n):
+        w[k] = v_q * Jt[q, k]
+    for j in range(q + 1, n):
+        vj = d[j]
+        if vj != 0.0:
+            for k in range(n):
+                w[k] += vj * Jt[j, k]
+    scale = beta * v_q
+    for k in range(n):
+        Jt[q, k] -= scale * w[k]
+    for j in range(q + 1, n):
+        vj = d[j]
+        if vj != 0.0:
+            scale = beta * vj
+            for k in range(n):
+                Jt[j, k] -= scale * w[k]
+            d[j] = 0.0
+    if alpha < 0.0:  # flip J's column q so that R[q, q] = ||d[q:]|| > 0
+        for k in range(n):
+            Jt[q, k] = -Jt[q, k]
+    d[q] = norm
 
 
 @njit(reassociate=True)
@@ -157,6 +197,7 @@ def solve_sparse_rows(
     d = np.empty(n)
     z = np.empty(n)
     r = np.empty(n)
+    w = np.empty(n)
     q = 0
     steps = 0
     while True:
@@ -193,8 +234,9 @@ def solve_sparse_rows(
             z[:] = 0.0
             for j in range(q, n):  # z = J2 d2, the primal direction
                 dj = d[j]
-                for k in range(n):
-                    z[k] += dj * Jt[j, k]
+                if dj != 0.0:
+                    for k in range(n):
+                        z[k] += dj * Jt[j, k]
             for i in range(q - 1, -1, -1):  # r = R^-1 d[:q]
                 total = d[i]
                 for k in range(i + 1, q):
@@ -223,13 +265,8 @@ def solve_sparse_rows(
             for i in range(q):
                 multipliers[i] -= step * r[i]
             multipliers[q] += step
-            if full <= partial:  # add p: rotate d[q+1:] into d[q], then R's new column is d[:q+1]
-                for j in range(n - 1, q, -1):
-                    if d[j] != 0.0:
-                        h = math.hypot(d[j - 1], d[j])
-                        c, s = d[j - 1] / h, d[j] / h
-                        d[j - 1], d[j] = h, 0.0
-                        _rotate_rows(Jt, j - 1, j, c, s)
+            if full <= partial:  # add p: reflect d[q:] onto d[q], then R's new column is d[:q+1]
+                _reflect_onto_first(Jt, d, q, w)
                 for i in range(q + 1):
                     R[i, q] = d[i]
                 active[q] = p
