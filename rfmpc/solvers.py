@@ -15,9 +15,7 @@ from enum import StrEnum
 import daqp
 import numpy as np
 import proxsuite
-import qpsolvers
 import quadprog
-import scipy.sparse as sp
 
 from rfmpc import qp_dual
 from rfmpc.errors import ConfigError
@@ -156,12 +154,15 @@ class QpsolversSolver:
     """
 
     def __init__(self, name: str, **options: float) -> None:
+        import qpsolvers  # here, not at the top: it costs a quarter of a second of every import
+
         if name not in qpsolvers.available_solvers:
             raise ConfigError(
                 f"QP solver {name!r} is not installed; available: {sorted(qpsolvers.available_solvers)}"
             )
         self.name = name
         self.options = options
+        self._qpsolvers = qpsolvers
 
     def solve(self, qp: CondensedQP) -> SolverOutput:
         """Solve ``qp``; any solver error becomes a failed status."""
@@ -170,8 +171,11 @@ class QpsolversSolver:
             return SolverOutput(np.zeros(0), QPStatus.SOLVED, 0, time.perf_counter() - start)
         hessian = qp.H
         inequalities, upper_bounds = _one_sided(qp)
+        qpsolvers = self._qpsolvers
         if self.name in qpsolvers.sparse_solvers and self.name not in qpsolvers.dense_solvers:
-            hessian, inequalities = sp.csc_matrix(hessian), sp.csc_matrix(inequalities)
+            import scipy.sparse  # only the sparse-only backends need it
+
+            hessian, inequalities = scipy.sparse.csc_matrix(hessian), scipy.sparse.csc_matrix(inequalities)
         problem = qpsolvers.Problem(hessian, qp.g, G=inequalities, h=upper_bounds)
         try:
             # The backend's own warnings (e.g. "terminated with status PrimalInfeasible") would be
