@@ -55,6 +55,7 @@ from rfmpc.mpc import RFMPC
 from rfmpc.reference import HorizonReference, PlanarCommand, VelocityRampReference
 from rfmpc.reference_sources import BodyOffsetReference, BoundingReference, PoseReference, RampReference
 from rfmpc.robot import PANTHER, ActuatorParams, LegMassModel, RobotParams, leg_inertia
+from rfmpc.servo_step import FusedServoStep
 from rfmpc.so3 import rot_y, rot_z, rotation_from_quaternion
 from rfmpc.solvers import DEFAULT_SOLVER, make_solver
 from rfmpc.srb import BodyState
@@ -500,6 +501,27 @@ class StackInputs:
 
 
 # --- the stack -----------------------------------------------------------------------------------
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _float_array(value, shape: tuple[int, ...]) -> bool:
+    return type(value) is np.ndarray and value.dtype is _FLOAT64 and value.shape == shape
+
+
+def _fusable(m: Measurement) -> bool:
+    """Whether the compiled servo step can take ``m``: every field it reads a float64 array of its
+    documented shape (anything else takes the general step, which checks it)."""
+    return (
+        type(m.t_s) is float
+        and _float_array(m.q, (N_JOINTS,))
+        and _float_array(m.dq, (N_JOINTS,))
+        and (m.tau is None or _float_array(m.tau, (N_JOINTS,)))
+        and _float_array(m.imu_quaternion_wxyz, (4,))
+        and _float_array(m.imu_gyro_body, (3,))
+        and _float_array(m.imu_specific_force_body, (3,))
+    )
+
+
 class LocomotionStack:
     """Estimator, contact detection, gait, reference, RF-MPC and leg control (paper Fig. 8).
 
@@ -565,6 +587,11 @@ class LocomotionStack:
         est = config.estimator
         self._estimator = ComplementaryFilter(
             config.robot, config.servo_dt_s, est.velocity_gain, est.position_gain, est.ground_height_m
+        )
+        self._fused = (
+            FusedServoStep(self.controller, self._estimator)
+            if self._estimating and FusedServoStep.applies(self.controller, self._estimator)
+            else None
         )
         self.body: BodyState | None = None
         """The base state the controller saw at the latest step (estimate or ground truth)."""
@@ -634,6 +661,13 @@ class LocomotionStack:
         = 0), or the damping command if the measurement or the result is not finite.
         """
         m = measurement
+        if self._fused is not None and _fusable(m):
+            fused = self._fused.step(m.t_s, m.q, m.dq, m.tau, m.imu_quaternion_wxyz, m.imu_gyro_body,
+                                     m.imu_specific_force_body)  # fmt: skip
+            if fused is None:
+                return self._safe
+            torques, self.body = fused
+            return self._safe if torques is None else JointCommand.torque(torques, m.q, m.dq)
         if not self._finite(m):
             return self._safe
         t = m.t_s

@@ -2,9 +2,11 @@
 
 ``python -m rfmpc.warmup`` runs a few ticks of each compiled path: a walking trot of the SRB plant
 under RF-MPC (linearization and condensing, the dual active-set solver, the plant's integrator,
-the locomotion bookkeeping) and the robot's stack on a standing measurement (leg control, the
-estimator, the contact observer). numba caches what it compiles on disk, so this is needed once
-after installing (or after the package's source changed); a later process loads the cache.
+the locomotion bookkeeping) and the robot's stack on a standing measurement: on its estimator with
+the knee observer's event-based gait (the compiled servo step), then on the ground truth and on the
+schedule alone (leg control, the estimator and the observer as separate kernels). numba caches
+what it compiles on disk, so this is needed once after installing (or after the package's source
+changed); a later process loads the cache.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -21,7 +24,7 @@ from rfmpc.config import SIM_TROT_WALK
 from rfmpc.leg import inverse_kinematics
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState
-from rfmpc.stack import LocomotionStack, Measurement, preset
+from rfmpc.stack import ContactDetection, LocomotionStack, Measurement, StateSource, preset
 
 
 def standing_measurement(t_s: float) -> Measurement:
@@ -44,10 +47,14 @@ def warm_up() -> float:
     start = time.perf_counter()
     with jit.kernels("numba"):
         trot_operating_points(SIM_TROT_WALK, 3)
-        stack = LocomotionStack.from_config(preset("walking_trot"))
-        stack.reset(standing_measurement(0.0))
-        for tick in range(8):
-            stack.step(standing_measurement(0.001 * (tick + 1)))
+        config = preset("walking_trot")
+        variants = (config, replace(config, state_source=StateSource.GROUND_TRUTH),
+                    replace(config, contact_detection=ContactDetection.SCHEDULE))  # fmt: skip
+        for variant in variants:
+            stack = LocomotionStack.from_config(variant)
+            stack.reset(standing_measurement(0.0))
+            for tick in range(8):
+                stack.step(standing_measurement(0.001 * (tick + 1)))
     return time.perf_counter() - start
 
 
