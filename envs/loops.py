@@ -16,7 +16,7 @@ from typing import Protocol
 
 import numpy as np
 
-from envs.srb_sim import SRBSimulator
+from envs.srb_sim import SRBSimulator, held_runs
 from rfmpc.locomotion import LocomotionCommand
 from rfmpc.mpc import MPCResult
 from rfmpc.srb import BodyState, ExternalWrench
@@ -118,18 +118,15 @@ class HeldForceLoop:
             times = (self.step_count + np.arange(span)) * dt
             stance = self.planner.in_stance(times)
             forces, feet = self._command.mpc.forces_world, self._command.swing_feet_world
-            # Held intervals end where the stance pattern or the wrench changes.
-            changes = (stance[1:] != stance[:-1]).any(axis=1)
             if self.disturbance is None:
-                wrenches = [None] * span
-            else:
+                sim.step_grid(forces, stance, feet)
+            else:  # held intervals end where the stance pattern or the wrench changes
                 wrenches = [self.disturbance(t) for t in times.tolist()]
-                changes |= np.array(
+                switches = np.array(
                     [after is not before for before, after in itertools.pairwise(wrenches)], dtype=bool
                 )
-            bounds = [0, *(np.flatnonzero(changes) + 1).tolist(), span]
-            for start, end in itertools.pairwise(bounds):
-                sim.step(forces, stance[start], feet, wrenches[start], steps=end - start)
+                for start, end in held_runs(stance, switches):
+                    sim.step(forces, stance[start], feet, wrenches[start], steps=end - start)
             self.step_count += span
             done += span
         return commands

@@ -11,6 +11,7 @@ model of its own (the MPC's constraints are the only unilaterality), as in the p
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +28,13 @@ MAX_HELD_STEP_S = 0.01
 """Longest RKMK4 step over an interval of held inputs [s]."""
 
 _NO_WRENCH = np.zeros(3)
+
+
+def held_runs(stance_grid: np.ndarray, other_changes: np.ndarray) -> list[tuple[int, int]]:
+    """The [start, end) runs of a (n, 4) bool stance grid that neither a change of its rows nor a
+    True in ``other_changes`` (n - 1,) (a change between row k and k + 1) breaks."""
+    changes = (stance_grid[1:] != stance_grid[:-1]).any(axis=1) | other_changes
+    return list(itertools.pairwise([0, *(np.flatnonzero(changes) + 1).tolist(), len(stance_grid)]))
 
 
 @dataclass(frozen=True)
@@ -169,6 +177,29 @@ class SRBSimulator:
             for _ in range(pieces):
                 self.state = rk4_step(self.state, applied, self.feet, self.robot, duration / pieces, external)
         self.t += duration
+
+    def step_grid(
+        self, forces_world: np.ndarray, stance_grid: np.ndarray, swing_feet_world: np.ndarray
+    ) -> None:
+        """Advance one physics step per row of the (n, 4) bool ``stance_grid`` under held (4, 3) forces
+        and swing feet and no external wrench: :meth:`step` once per run of equal rows (on fixed
+        ground with the compiled kernels: every run in one kernel call,
+        :func:`rfmpc.srb_kernels.held_span`)."""
+        if self._compiled and self.ground_motion is None:
+            state, ground, f64 = self.state, self.ground, np.ascontiguousarray
+            *body, self.t = srb_kernels.held_span(
+                f64(state.p_com_world, dtype=float), f64(state.v_com_world, dtype=float),
+                f64(state.R_world_from_body, dtype=float), f64(state.omega_body, dtype=float), self.feet,
+                self._stance, f64(stance_grid, dtype=bool), f64(swing_feet_world, dtype=float),
+                f64(forces_world, dtype=float), f64(ground.point_world, dtype=float),
+                f64(ground.normal_world, dtype=float), self.friction is not None,
+                0.0 if self.friction is None else self.friction, self.robot.mass_kg,
+                self.robot.inertia_matrix, self.physics_dt_s, MAX_HELD_STEP_S, self.t,
+            )  # fmt: skip
+            self.state = BodyState(*body)
+            return
+        for start, end in held_runs(stance_grid, np.zeros(len(stance_grid) - 1, dtype=bool)):
+            self.step(forces_world, stance_grid[start], swing_feet_world, steps=end - start)
 
     def _held_step_compiled(
         self, forces_world: np.ndarray, stance: np.ndarray, swing_feet_world: np.ndarray,

@@ -1,8 +1,9 @@
 """Compile every kernel the environments use now, instead of inside the first episode.
 
 ``python -m envs.warmup`` runs :func:`rfmpc.warmup.warm_up` (the controller's kernels) and a few
-decisions of ``Panther/Trot-v0`` on each backend (the SRB plant's held steps and joint angles,
-PyBullet's leg control, estimator and observer as the environments call them). numba caches what
+decisions of ``Panther/Trot-v0`` on each backend, on the SRB plant also with a push (its held
+steps with and without an external wrench, and joint angles; PyBullet's compiled servo step), as
+the environments call them. numba caches what
 it compiles on disk, so this is needed once after installing; later processes load the cache.
 """
 
@@ -14,12 +15,15 @@ import gymnasium
 import numpy as np
 
 import envs  # noqa: F401 - registers the Panther ids
+from envs.disturbance import Push
 from rfmpc import jit
 from rfmpc.warmup import run_command
 from rfmpc.warmup import warm_up as warm_up_controller
 
 DECISIONS = 5
 """Decisions stepped per backend: past the reset, through the first MPC ticks and servo steps."""
+WARMUP_PUSH = Push((0.0, 20.0, 0.0), 0.06, 0.04)
+"""A push within those decisions (the held-force loop integrates a pushed interval apart)."""
 
 
 def warm_up() -> float:
@@ -27,9 +31,9 @@ def warm_up() -> float:
     start = time.perf_counter()
     warm_up_controller()
     with jit.kernels("numba"):
-        for backend in ("srb", "pybullet"):
+        for backend, push in (("srb", None), ("srb", WARMUP_PUSH), ("pybullet", None)):
             env = gymnasium.make("Panther/Trot-v0", backend=backend)
-            env.reset(seed=0)
+            env.reset(seed=0, options={"push": push})
             action = np.zeros(env.action_space.shape, dtype=np.float32)
             for _ in range(DECISIONS):
                 env.step(action)

@@ -250,6 +250,40 @@ def held_step(
 
 
 @njit
+def held_span(p, v, R, omega, feet, was_stance, stance_grid, swing_feet, forces, ground_point, ground_normal,
+              has_friction, friction, mass, inertia, physics_dt, max_held_dt, t):  # fmt: skip
+    """The physics steps of a (n, 4) bool ``stance_grid`` (row k: the legs in stance over step k of
+    ``physics_dt`` [s]) on fixed ground under held ``forces`` and ``swing_feet`` (4, 3), no external
+    wrench: one :func:`held_step` per run of equal rows, in RKMK4 steps of at most ``max_held_dt``
+    [s], as :meth:`envs.srb_sim.SRBSimulator.step` takes them one run at a time.
+
+    Returns:
+        (p, v, R, omega) after the last step and the time ``t`` [s] advanced by each run's
+        duration in turn.
+    """
+    no_wrench = np.zeros(3)
+    n = stance_grid.shape[0]
+    start = 0
+    while start < n:
+        end = start + 1
+        while end < n and (
+            stance_grid[end, 0] == stance_grid[start, 0] and stance_grid[end, 1] == stance_grid[start, 1]
+            and stance_grid[end, 2] == stance_grid[start, 2] and stance_grid[end, 3] == stance_grid[start, 3]
+        ):  # fmt: skip
+            end += 1
+        duration = (end - start) * physics_dt
+        pieces = max(1, math.ceil(duration / max_held_dt - 1e-9))
+        p, v, R, omega = held_step(
+            p, v, R, omega, feet, was_stance, stance_grid[start], swing_feet, forces, ground_point,
+            ground_normal, has_friction, friction, False, no_wrench, no_wrench, mass, inertia,
+            duration / pieces, pieces,
+        )  # fmt: skip
+        t += duration
+        start = end
+    return p, v, R, omega, t
+
+
+@njit
 def joint_angles(p, R, feet, foot_radius, hips, abad_offsets, l1, l2):
     """(12,) joint angles [rad] that put the (4, 3) foot contact points ``feet`` [m] in {S} where
     they are for the body at ``p`` (3,) [m], ``R`` (3, 3): each foot sphere's centre,

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from envs.srb_sim import GroundPlane, SRBSimulator
-from rfmpc import so3
+from rfmpc import jit, so3
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState, ExternalWrench
 
@@ -99,3 +99,28 @@ def test_held_inputs_over_ten_steps_agree_with_ten_single_steps():
     np.testing.assert_allclose(held.state.R_world_from_body, single.state.R_world_from_body, atol=5e-8)
     np.testing.assert_allclose(held.state.omega_body, single.state.omega_body, atol=5e-7)
     np.testing.assert_array_equal(held.feet, single.feet)
+
+
+@pytest.mark.parametrize("kernels", ["numba", "numpy"])
+def test_a_stance_grid_steps_as_one_held_step_per_run_of_equal_rows(kernels):
+    """``step_grid`` (one kernel call over the runs when compiled) leaves the plant, its feet and its
+    clock as ``step`` called once per run does, bit for bit; touchdowns land on the ground."""
+    rng = np.random.default_rng(3)
+    state = BodyState(np.array([0.0, 0.0, 0.2]), rng.normal(0.0, 0.2, 3), so3.exp(rng.normal(0.0, 0.1, 3)),
+                      rng.normal(0.0, 1.0, 3))  # fmt: skip
+    forces = rng.uniform(-3.0, 3.0, (4, 3)) + np.array([0.0, 0.0, 14.0])
+    swing = PANTHER.nominal_feet_world() + np.array([0.02, 0.0, 0.03])
+    grid = np.ones((17, 4), dtype=bool)
+    grid[2:9, [1, 2]] = False  # a trot pair swings, lands, the other pair lifts off
+    grid[12:, [0, 3]] = False
+    with jit.kernels(kernels):
+        by_runs = SRBSimulator(PANTHER, state, PANTHER.nominal_feet_world(), friction=0.8)
+        by_grid = SRBSimulator(PANTHER, state, PANTHER.nominal_feet_world(), friction=0.8)
+    for start, end in ((0, 2), (2, 9), (9, 12), (12, 17)):
+        by_runs.step(forces, grid[start], swing, steps=end - start)
+    by_grid.step_grid(forces, grid, swing)
+    assert by_grid.t == by_runs.t
+    for name in ("p_com_world", "v_com_world", "R_world_from_body", "omega_body"):
+        np.testing.assert_array_equal(getattr(by_grid.state, name), getattr(by_runs.state, name))
+    np.testing.assert_array_equal(by_grid.feet, by_runs.feet)
+    assert np.abs(by_grid.feet[[1, 2], 2]).max() < 1e-12  # landed on z = 0

@@ -5,7 +5,7 @@ import sys
 
 KERNELS = {
     "rfmpc.qp_kernels": ["operating_point_update"],
-    "rfmpc.srb_kernels": ["held_step", "joint_angles"],
+    "rfmpc.srb_kernels": ["held_step", "held_span", "joint_angles"],
     "rfmpc.leg_kernels": ["feet_world", "leg_torques", "complementary_filter", "knee_momentum_residual"],
     "rfmpc.servo_kernels": ["servo_step", "servo_front", "servo_back"],
 }
