@@ -221,6 +221,10 @@ class GaitSchedule:
         # Duration of the (lengthened) first stance [t0, c_i + T_st); > 0 unless always_stance.
         self._first_stance = self._first_liftoff - self._t0
         self._start_list = self._starts.tolist()
+        self.timing_array = np.array([*self._start_list, self._period, self._stance, self._swing])
+        """(7,) the cycle starts c_i (4), the period, stance and swing durations [s], as compiled
+        kernels take the schedule (:mod:`rfmpc.servo_kernels`); read-only."""
+        self.timing_array.flags.writeable = False
         self._last_time, self._last_dwell = math.nan, None  # the latest float-time _dwell_floats
         self._grid_key, self._grid = None, None  # the latest contact_schedule's k dt_s
         self._compiled = jit.compiled()

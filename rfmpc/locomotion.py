@@ -18,6 +18,7 @@ floats, the oracle.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -33,6 +34,7 @@ from rfmpc.foothold import (
     shoulder_motion,
     touchdown_footholds,
 )
+from rfmpc.gait import GaitSchedule
 from rfmpc.leg import feet_world
 from rfmpc.leg_control import SwingGains, leg_torques
 from rfmpc.mpc import ConvexMPC, MPCResult
@@ -41,6 +43,7 @@ from rfmpc.reference_sources import ReferenceSource
 from rfmpc.robot import GRAVITY_MPS2, ActuatorParams, LegInertia, RobotParams
 from rfmpc.srb import BodyState
 from rfmpc.swing import swing_feet, swing_foot_point
+from rfmpc.tick_kernels import periodic_tick
 
 PHASE_RATE_STEP_S = 1e-6
 """Finite-difference step for the swing phase rate ds/dt of any :class:`ContactPlan` [s]."""
@@ -267,10 +270,20 @@ class LocomotionController:
         self._footholds = footholds + self.foothold_offsets_world
 
     def update(self, t_s: float, state: BodyState, p_feet_world: np.ndarray) -> LocomotionCommand:
-        """One control tick at ``t_s`` from the measured body state and feet (4, 3)."""
+        """One control tick at ``t_s`` from the measured body state and feet (4, 3).
+
+        On a periodic gait with the compiled kernels and a one-call MPC update
+        (:attr:`rfmpc.mpc.RFMPC.fused`), everything after the contact schedule and the reference is
+        one compiled call (:func:`rfmpc.tick_kernels.periodic_tick`); the MPC result's
+        ``solve_time_s`` is then that call's time.
+        """
         config = self.mpc.config
         contact = self.gait.contact_schedule(t_s, config.horizon, config.dt_pred_s)
         reference = self.reference.horizon(t_s, contact, config.dt_pred_s, state, p_feet_world)
+        gait = self.gait
+        if self._compiled and type(gait) is GaitSchedule and getattr(self.mpc, "fused", False):
+            if not gait.params.always_stance:
+                return self._periodic_tick(t_s, state, p_feet_world, contact, reference)
         self._observe_feet(contact[0], p_feet_world)
         progress = self.gait.swing_progress(t_s)
         rate = self._phase_rate(t_s, progress)
@@ -280,6 +293,28 @@ class LocomotionController:
             feet = np.where(contact[0][:, None], p_feet_world, self._footholds)
         result = self.mpc.update(state, feet, reference)
         self.last_command = LocomotionCommand(result, self._swing_targets(t_s, progress, rate)[0], reference)
+        return self.last_command
+
+    def _periodic_tick(
+        self, t_s: float, state: BodyState, p_feet_world: np.ndarray, contact: np.ndarray,
+        reference: HorizonReference,
+    ) -> LocomotionCommand:  # fmt: skip
+        """:meth:`update` after the reference, in one compiled call (a periodic gait, the fused MPC)."""
+        mpc, robot, gait = self.mpc, self.robot, self.gait
+        start = time.perf_counter()
+        mpc._check_inputs(state, p_feet_world, reference)
+        footholds, code, steps, plan, predicted, swing = periodic_tick(
+            t_s, state.R_world_from_body, state.omega_body, state.p_com_world, state.v_com_world,
+            p_feet_world, contact, self._was_stance, self._liftoff, gait.timing_array,
+            robot.shoulder_positions_body, self.foothold_gain * gait.stance_duration_s,
+            math.sqrt(robot.nominal_height_m / GRAVITY_MPS2), MAX_STEP_M,
+            np.ascontiguousarray(self.foothold_offsets_world, dtype=float), self.footholds_in_mpc,
+            self.swing_height_m, self.touchdown_depth_m, mpc._u_op, *mpc.fused_arguments(reference),
+        )  # fmt: skip
+        elapsed = time.perf_counter() - start
+        self._was_stance, self._feet, self._footholds = contact[0].copy(), p_feet_world.copy(), footholds
+        result = mpc.fused_result(code, steps, plan, predicted, state, reference, start, elapsed)
+        self.last_command = LocomotionCommand(result, swing, reference)
         return self.last_command
 
     def applied_forces(self, forces_world: np.ndarray) -> np.ndarray:

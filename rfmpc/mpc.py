@@ -250,26 +250,47 @@ class RFMPC(ConvexMPC):
         )
         self._leg_step_rows = self._builder.leg_step_rows
 
+    @property
+    def fused(self) -> bool:
+        """Whether :meth:`update` is one compiled call (the compiled kernels, scheme 2, the dual
+        active-set solver)."""
+        return self._fused
+
     def update(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> MPCResult:
         """One MPC tick (see :meth:`ConvexMPC.update`), as one compiled call where it can be."""
         if not self._fused:
             return super().update(state, p_feet_world, reference)
         start = time.perf_counter()
         self._check_inputs(state, p_feet_world, reference)
-        config, model = self.config, self._model
-        q_diag, r_diag = self._builder.stage_weights
         code, steps, plan, predicted = qp_kernels.operating_point_update(
             state.R_world_from_body, state.omega_body, state.p_com_world, state.v_com_world, self._u_op,
-            p_feet_world, reference.R_world_from_body, reference.p_com_world, reference.v_com_world,
-            reference.omega_body, reference.forces_world.reshape(-1), reference.contact, model.mass,
-            model.inertia, model.dt_inertia_inv, model.dt, model.gravity_dt, config.fz_max_factor,
+            p_feet_world, *self.fused_arguments(reference),
+        )  # fmt: skip
+        elapsed = time.perf_counter() - start
+        return self.fused_result(code, steps, plan, predicted, state, reference, start, elapsed)
+
+    def fused_arguments(self, reference: HorizonReference) -> tuple:
+        """The arguments of :func:`rfmpc.qp_kernels.operating_point_update` after the feet."""
+        config, model = self.config, self._model
+        q_diag, r_diag = self._builder.stage_weights
+        return (
+            reference.R_world_from_body, reference.p_com_world, reference.v_com_world, reference.omega_body,
+            reference.forces_world.reshape(-1), reference.contact, model.mass, model.inertia,
+            model.dt_inertia_inv, model.dt, model.gravity_dt, config.fz_max_factor,
             config.force_constraint is ForceConstraint.PYRAMID, q_diag, r_diag, self._leg_step_rows,
             self.solver.max_iter, model.A, model.B, model.d,
         )  # fmt: skip
-        elapsed = time.perf_counter() - start
+
+    def fused_result(
+        self, code: int, steps: int, plan: np.ndarray, predicted: np.ndarray, state: BodyState,
+        reference: HorizonReference, start: float, elapsed: float,
+    ) -> MPCResult:  # fmt: skip
+        """The result of a compiled update that returned ``code``, ``steps`` and the (N*12,) plan and
+        predicted states, begun at ``start`` (``time.perf_counter``) and ``elapsed`` [s] long; a
+        solved one becomes the next operating point's forces, the others the fallback."""
         if code != qp_kernels.UPDATE_SOLVED:
             return self._fallback(reference, _FUSED_STATUS.get(code, QPStatus.FAILED), elapsed, steps, start)
-        n = config.horizon
+        n = self.config.horizon
         plan = plan.reshape(n, 4, 3)
         self._u_op[:] = plan[0]
         charts = np.empty((n, 3, 3))

@@ -56,8 +56,6 @@ class FusedServoStep:
         # the controller's last stance is always a read-only array (the gait's, equal to what the
         # controller would keep), so that each kernel has one signature
         controller._was_stance = _read_only(np.array(controller._was_stance))
-        self._schedule_of: GaitSchedule | None = None
-        self._schedule = np.empty(7)
         robot = controller.robot
         self._legs = leg_table(robot)
         self._est_args = estimator._kernel_args[1:]
@@ -84,15 +82,6 @@ class FusedServoStep:
             and gait.observer._compiled
             and not gait.schedule.params.always_stance
         )
-
-    def _schedule_array(self) -> np.ndarray:
-        """(7,) the current schedule (it changes when a policy retimes the gait)."""
-        schedule = self._gait.schedule
-        if schedule is not self._schedule_of:
-            self._schedule[:4] = schedule._starts
-            self._schedule[4:] = schedule._period, schedule._stance, schedule._swing
-            self._schedule_of = schedule
-        return self._schedule
 
     def _constants_array(self) -> np.ndarray:
         """(12,) the constants of :mod:`rfmpc.servo_kernels` (the swing's may be changed between steps)."""
@@ -124,7 +113,7 @@ class FusedServoStep:
         """
         c, est, observer = self.controller, self.estimator, self._observer
         tau = tau_measured if tau_measured is not None else c._last_torques
-        schedule, constants = self._schedule_array(), self._constants_array()
+        schedule, constants = self._gait.schedule.timing_array, self._constants_array()
         front = (
             t, q, dq, _NONE if tau is None else tau, tau_measured is not None, quaternion, gyro,
             specific_force, est.p, est.v, est._anchors, est._stance, self._legs, *self._est_args,

@@ -736,8 +736,10 @@ class LocomotionStack:
 
         Gait timing and phase shifts wait for the end of the gait's start-up stance (every leg
         lifted off once): before that the waiting legs have no phase a retiming could keep; always-
-        stance gaits ignore them. A command offset on a pose reference is ignored. The backflip
-        takes only the body offsets and the flip's fields (a plan change only before it starts).
+        stance gaits ignore them. A bound's swing is at least its stance (its flight phases last
+        (T_sw - T_st) / 2): a longer stance lengthens the swing to it. A command offset on a pose
+        reference is ignored. The backflip takes only the body offsets and the flip's fields (a plan
+        change only before it starts).
 
         Raises:
             ConfigError: a duration that is not positive and finite.
@@ -753,6 +755,8 @@ class LocomotionStack:
                 base.stance_s if inputs.stance_s is None else float(inputs.stance_s),
                 base.swing_s if inputs.swing_s is None else float(inputs.swing_s),
             )
+            if isinstance(self._reference.base, BoundingReference):  # a bound's flight is never < 0
+                timing = (timing[0], max(timing[1], timing[0]))
             shift = np.asarray(inputs.phase_shift, dtype=float)
             shifted = bool(shift.any())
             if timing != self._timing or shifted:

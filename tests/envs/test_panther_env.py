@@ -98,6 +98,20 @@ def test_zero_action_bounds_at_one_metre_per_second(backend):
     env.close()
 
 
+def test_a_bound_timing_with_a_stance_longer_than_its_swing_lengthens_the_swing():
+    """Every in-range action is taken: a bound cannot have a negative flight, so the swing follows."""
+    env = gymnasium.make("Panther/Bound-v0", backend="srb")
+    env.reset(seed=0)
+    action = np.zeros(17, dtype=np.float32)
+    action[:2] = 1.0, -1.0  # longest stance, shortest swing
+    for _ in range(60):  # past the start-up stance, so the retiming applies
+        env.step(action)
+    params = env.unwrapped.stack.gait.params
+    assert params.stance_s > env.unwrapped.stack.config.gait.stance_s
+    assert params.swing_s == params.stance_s
+    env.close()
+
+
 def test_bad_actions_raise_a_clear_error():
     env = gymnasium.make("Panther/Pose-v0", backend="srb")
     env.reset(seed=0)

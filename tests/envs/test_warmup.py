@@ -8,6 +8,7 @@ KERNELS = {
     "rfmpc.srb_kernels": ["held_step", "held_span", "joint_angles"],
     "rfmpc.leg_kernels": ["feet_world", "leg_torques", "complementary_filter", "knee_momentum_residual"],
     "rfmpc.servo_kernels": ["servo_step", "servo_front", "servo_back"],
+    "rfmpc.tick_kernels": ["periodic_tick"],
 }
 
 SCRIPT = f"""
