@@ -27,6 +27,7 @@ import numpy as np
 
 from rfmpc import jit
 from rfmpc.contact import KNEE_JOINTS
+from rfmpc.event_gait import EventBasedGait
 from rfmpc.foothold import (
     MAX_STEP_M,
     PAPER_FOOTHOLD_GAIN,
@@ -272,7 +273,8 @@ class LocomotionController:
     def update(self, t_s: float, state: BodyState, p_feet_world: np.ndarray) -> LocomotionCommand:
         """One control tick at ``t_s`` from the measured body state and feet (4, 3).
 
-        On a periodic gait with the compiled kernels and a one-call MPC update
+        On a periodic gait (time-based or the event-based plan over one) with the compiled kernels
+        and a one-call MPC update
         (:attr:`rfmpc.mpc.RFMPC.fused`), everything after the contact schedule and the reference is
         one compiled call (:func:`rfmpc.tick_kernels.periodic_tick`); the MPC result's
         ``solve_time_s`` is then that call's time.
@@ -280,10 +282,10 @@ class LocomotionController:
         config = self.mpc.config
         contact = self.gait.contact_schedule(t_s, config.horizon, config.dt_pred_s)
         reference = self.reference.horizon(t_s, contact, config.dt_pred_s, state, p_feet_world)
-        gait = self.gait
-        if self._compiled and type(gait) is GaitSchedule and getattr(self.mpc, "fused", False):
-            if not gait.params.always_stance:
-                return self._periodic_tick(t_s, state, p_feet_world, contact, reference)
+        if self._compiled and getattr(self.mpc, "fused", False):
+            schedule = self.gait.schedule if type(self.gait) is EventBasedGait else self.gait
+            if type(schedule) is GaitSchedule and not schedule.params.always_stance:
+                return self._periodic_tick(t_s, state, p_feet_world, contact, reference, schedule)
         self._observe_feet(contact[0], p_feet_world)
         progress = self.gait.swing_progress(t_s)
         rate = self._phase_rate(t_s, progress)
@@ -297,19 +299,22 @@ class LocomotionController:
 
     def _periodic_tick(
         self, t_s: float, state: BodyState, p_feet_world: np.ndarray, contact: np.ndarray,
-        reference: HorizonReference,
+        reference: HorizonReference, schedule: GaitSchedule,
     ) -> LocomotionCommand:  # fmt: skip
-        """:meth:`update` after the reference, in one compiled call (a periodic gait, the fused MPC)."""
+        """:meth:`update` after the reference, in one compiled call (a periodic ``schedule`` under the
+        plan, the fused MPC)."""
         mpc, robot, gait = self.mpc, self.robot, self.gait
+        event = gait is not schedule
         start = time.perf_counter()
         mpc._check_inputs(state, p_feet_world, reference)
         footholds, code, steps, plan, predicted, swing = periodic_tick(
             t_s, state.R_world_from_body, state.omega_body, state.p_com_world, state.v_com_world,
-            p_feet_world, contact, self._was_stance, self._liftoff, gait.timing_array,
-            robot.shoulder_positions_body, self.foothold_gain * gait.stance_duration_s,
+            p_feet_world, contact, self._was_stance, self._liftoff, schedule.timing_array, event,
+            contact[0], robot.shoulder_positions_body, self.foothold_gain * schedule.stance_duration_s,
             math.sqrt(robot.nominal_height_m / GRAVITY_MPS2), MAX_STEP_M,
             np.ascontiguousarray(self.foothold_offsets_world, dtype=float), self.footholds_in_mpc,
-            self.swing_height_m, self.touchdown_depth_m, mpc._u_op, *mpc.fused_arguments(reference),
+            self.swing_height_m, self.touchdown_depth_m, gait.late_depth_m if event else 0.0, mpc._u_op,
+            *mpc.fused_arguments(reference),
         )  # fmt: skip
         elapsed = time.perf_counter() - start
         self._was_stance, self._feet, self._footholds = contact[0].copy(), p_feet_world.copy(), footholds

@@ -1,8 +1,9 @@
 """Compile every kernel of the control loop now, instead of inside the first episode.
 
 ``python -m rfmpc.warmup`` runs a few ticks of each compiled path: a walking trot of the SRB plant
-under RF-MPC (linearization and condensing, the dual active-set solver, the plant's integrator,
-the locomotion bookkeeping) and the robot's stack on a standing measurement: on its estimator with
+under RF-MPC (the compiled tick of a periodic gait: linearization and condensing, the dual
+active-set solver, footholds and swing feet; the plant's integrator), one RF-MPC update alone, and
+the robot's stack on a standing measurement: on its estimator with
 the knee observer's event-based gait (the compiled servo step), then on the ground truth and on the
 schedule alone (leg control, the estimator and the observer as separate kernels). numba caches
 what it compiles on disk, so this is needed once after installing (or after the package's source
@@ -22,6 +23,7 @@ from rfmpc import jit
 from rfmpc.bench import trot_operating_points
 from rfmpc.config import SIM_TROT_WALK
 from rfmpc.leg import inverse_kinematics
+from rfmpc.mpc import RFMPC
 from rfmpc.robot import PANTHER
 from rfmpc.srb import BodyState
 from rfmpc.stack import ContactDetection, LocomotionStack, Measurement, StateSource, preset
@@ -46,7 +48,9 @@ def warm_up() -> float:
     """Run every compiled path a few ticks (compiling, or loading numba's cache); seconds taken."""
     start = time.perf_counter()
     with jit.kernels("numba"):
-        trot_operating_points(SIM_TROT_WALK, 3)
+        points = trot_operating_points(SIM_TROT_WALK, 3)
+        mpc = RFMPC(SIM_TROT_WALK)  # the update alone, as plans other than a periodic gait call it
+        mpc.update(points[-1].state, points[-1].p_feet_world, points[-1].reference)
         config = preset("walking_trot")
         variants = (config, replace(config, state_source=StateSource.GROUND_TRUTH),
                     replace(config, contact_detection=ContactDetection.SCHEDULE))  # fmt: skip

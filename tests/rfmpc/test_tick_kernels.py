@@ -1,7 +1,8 @@
 """The compiled MPC tick of a periodic gait (:func:`rfmpc.tick_kernels.periodic_tick`) leaves the
 controller as the unfused compiled tick does, bit for bit: SRB trot and bound rollouts with random
 actions (retimed gaits, foothold offsets, body offsets), the footholds given to the MPC, and PyBullet
-on the time-based schedule; an infeasible or non-finite tick gives the MPC's documented fallback."""
+on the time-based schedule and on the observer's event-based plan; a non-finite tick gives the
+MPC's documented fallback."""
 
 from dataclasses import replace
 
@@ -50,6 +51,7 @@ def rollout(fused: bool, task: str, backend: str, decisions: int, seed: int = 6,
         ("Trot", "srb", 150, {}),
         ("Bound", "srb", 100, {}),
         ("Trot", "pybullet", 25, {"contact_detection": "schedule"}),
+        ("Trot", "pybullet", 25, {}),  # the observer's event-based plan
     ],
 )
 def test_fused_tick_gives_the_bits_of_the_unfused_tick(task, backend, decisions, kwargs):
