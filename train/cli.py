@@ -288,7 +288,8 @@ def main(argv: list[str] | None = None, prog: str = PROG, algo: str | None = Non
         parser.error(str(error))
     for note in notes:
         print(f"{parser.prog}: warning: {note}", file=sys.stderr)
-    train(config, progress_bar=sys.stderr.isatty(), command=[*prog.split(), *argv])
+    model = train(config, progress_bar=sys.stderr.isatty(), command=[*prog.split(), *argv])
+    model.get_env().close()  # the training copies and their Monitor files
     summary = json.loads((Path(config.out_dir) / SUMMARY_NAME).read_text())
     keys = ("timesteps", "wall_time_s", "steps_per_s", "rollout_steps_per_s", "episodes", "mean_return_last")
     final = summary["eval"]["final"]

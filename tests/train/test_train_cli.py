@@ -401,5 +401,6 @@ def test_without_tensorboard_one_warning_and_no_tb_folder(tmp_path, monkeypatch)
             assert run_module.tensorboard_available() is False
     finally:
         run_module.tensorboard_available.cache_clear()
-    assert len(warned) == 1
+    ours = [w for w in warned if issubclass(w.category, UserWarning) and "tensorboard" in str(w.message)]
+    assert len(ours) == 1, [f"{w.category.__name__}: {w.message}" for w in warned]
     assert not (tmp_path / "a" / "tb").exists() and (tmp_path / "a" / "progress.csv").exists()
