@@ -658,7 +658,8 @@ class LocomotionStack:
 
         Returns the joint command for the robot at ``measurement.t_s``: the stance torques of the
         MPC forces (-J^T R^T u) and the swing servo's (eqs. 47-49) as feed-forward torques (kp = kd
-        = 0), or the damping command if the measurement or the result is not finite.
+        = 0), or the damping command if a field the step reads is missing, not an array of its
+        documented shape or not finite, or the result is not finite.
         """
         m = measurement
         if self._fused is not None and _fusable(m):
@@ -684,22 +685,28 @@ class LocomotionStack:
         return JointCommand.torque(torques, m.q, m.dq)
 
     def _finite(self, m: Measurement) -> bool:
-        """Whether everything :meth:`step` reads from ``m`` is present and finite (by sums of Python
-        floats: numpy's per-call cost would be most of this check's)."""
-        total = sum(m.q.tolist()) + sum(m.dq.tolist()) + m.t_s
+        """Whether everything :meth:`step` reads from ``m`` is present, an array of its documented
+        shape and finite (by sums of Python floats: numpy's per-call cost would be most of this
+        check's)."""
+        arrays = [(m.q, (N_JOINTS,)), (m.dq, (N_JOINTS,))]
         if m.tau is not None:
-            total += sum(m.tau.tolist())
+            arrays.append((m.tau, (N_JOINTS,)))
         if self._estimating:
-            quaternion, gyro, force = m.imu_quaternion_wxyz, m.imu_gyro_body, m.imu_specific_force_body
-            if quaternion is None or gyro is None or force is None:
-                return False
-            total += sum(quaternion.tolist()) + sum(gyro.tolist()) + sum(force.tolist())
+            imu = m.imu_quaternion_wxyz, m.imu_gyro_body, m.imu_specific_force_body
+            arrays += zip(imu, ((4,), (3,), (3,)))
         else:
             body = m.ground_truth
             if body is None:
                 return False
-            total += sum(body.p_com_world.tolist()) + sum(body.v_com_world.tolist())
-            total += sum(body.omega_body.tolist()) + sum(body.R_world_from_body.ravel().tolist())
+            arrays += ((body.p_com_world, (3,)), (body.v_com_world, (3,)), (body.omega_body, (3,)),
+                       (body.R_world_from_body, (3, 3)))  # fmt: skip
+        if not all(type(a) is np.ndarray and a.shape == shape for a, shape in arrays):
+            return False
+        if not isinstance(m.t_s, (float, int)):
+            return False
+        total = float(m.t_s)
+        for a, _ in arrays:
+            total += sum(a.ravel().tolist())
         return math.isfinite(total)
 
     def update(self, t_s: float, body: BodyState, p_feet_world: np.ndarray) -> LocomotionCommand:

@@ -157,9 +157,15 @@ def test_a_standing_robot_gets_symmetric_pushing_forces_finite_torques_and_no_pd
         {"imu_gyro_body": np.array([0.0, np.inf, 0.0])},
         {"imu_quaternion_wxyz": None},
         {"imu_specific_force_body": np.array([np.nan, 0.0, 0.0])},
+        {"q": np.zeros(11)},  # malformed: the wrong shape, a list, a 2-D array
+        {"dq": [0.0] * 12},
+        {"imu_gyro_body": np.zeros((1, 3))},
+        {"tau": np.zeros(13)},
     ],
 )
-def test_a_non_finite_or_missing_measurement_gives_the_damping_command_and_leaves_the_estimate(bad):
+def test_a_non_finite_missing_or_malformed_measurement_gives_the_damping_command_and_leaves_the_estimate(
+    bad,
+):
     stack = LocomotionStack.from_config(preset("pose"))
     stack.reset(standing_measurement())
     stack.step(standing_measurement(0.0))
