@@ -13,7 +13,7 @@ environments call it at an episode's first decision and rebuild the stack on tha
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -87,16 +87,18 @@ class GaitFootholdBodyAction:
 
     def apply(self, stack: LocomotionStack, action: np.ndarray, t_s: float) -> None:
         """See the class docstring."""
+        stack.set_inputs(self.inputs(stack, action), t_s)
+
+    @staticmethod
+    def inputs(stack: LocomotionStack, action: np.ndarray) -> StackInputs:
+        """The stack inputs of ``action`` (17,)."""
         stance, swing, shift = _timing(stack, action)
         offsets = np.zeros((4, 3))
         offsets[:, :2] = FOOTHOLD_RANGE_M * action[6:14].reshape(4, 2)
-        stack.set_inputs(
-            StackInputs(
-                stance_s=stance, swing_s=swing, phase_shift=shift, foothold_offsets_world=offsets,
-                command_offset=(VELOCITY_RANGE_MPS * action[14], 0.0, 0.0),
-                height_offset_m=HEIGHT_RANGE_M * action[15], pitch_offset_rad=PITCH_RANGE_RAD * action[16],
-            ),
-            t_s,
+        return StackInputs(
+            stance_s=stance, swing_s=swing, phase_shift=shift, foothold_offsets_world=offsets,
+            command_offset=(VELOCITY_RANGE_MPS * action[14], 0.0, 0.0),
+            height_offset_m=HEIGHT_RANGE_M * action[15], pitch_offset_rad=PITCH_RANGE_RAD * action[16],
         )  # fmt: skip
 
 
@@ -162,15 +164,60 @@ class GaitPresetAction:
 
     def motion(self, action: np.ndarray) -> str | None:
         """The gait preset entry 0 of ``action`` (18,) chooses; None for the environment's own."""
-        chosen = None
-        for threshold, preset_name in GAIT_PRESET_CHOICES:
-            if action[0] >= threshold:
-                chosen = preset_name
-        return chosen
+        return _preset(action)
 
     def apply(self, stack: LocomotionStack, action: np.ndarray, t_s: float) -> None:
         """Entries 1-17 as :class:`GaitFootholdBodyAction` (the preset is the environment's to set)."""
         GaitFootholdBodyAction().apply(stack, action[1:], t_s)
+
+
+def _preset(action: np.ndarray) -> str | None:
+    """The gait preset of entry 0 (:data:`GAIT_PRESET_CHOICES`); None for the environment's own."""
+    chosen = None
+    for threshold, preset_name in GAIT_PRESET_CHOICES:
+        if action[0] >= threshold:
+            chosen = preset_name
+    return chosen
+
+
+SWING_HEIGHT_RANGE_M = 0.04
+"""Swing apex height offset at +-1: +-0.04 m about the configured apex (6 cm by default: 2-10 cm)."""
+
+
+@dataclass(frozen=True)
+class GaitPresetSwingAction:
+    """19 entries: the 18 of :class:`GaitPresetAction`, then the swing apex height.
+
+    ========  =====================================================  ==================
+    index     meaning                                                range at +-1
+    ========  =====================================================  ==================
+    0-17      entries 0-17 of :class:`GaitPresetAction`              as there
+    18        swing apex height offset, about the configured apex,   +-0.04 m
+              taken by each leg at its next lift-off (a swing in
+              flight keeps its curve)
+    ========  =====================================================  ==================
+
+    The swing apex sets how far each foot rises above the chord from lift-off to foothold: lower
+    arcs cost less swing work, higher ones clear more. The zero action is the pure baseline on the
+    environment's own gait.
+    """
+
+    name: str = "gait_preset_footholds_body_swing"
+    size: int = 19
+    ranges: tuple[tuple[str, str], ...] = (
+        ("0-17", "entries 0-17 of gait_preset_footholds_body"),
+        ("18", "swing apex height offset about the configured apex, from each leg's next lift-off: +-0.04 m"),
+    )
+
+    def motion(self, action: np.ndarray) -> str | None:
+        """The gait preset entry 0 of ``action`` (19,) chooses; None for the environment's own."""
+        return _preset(action)
+
+    def apply(self, stack: LocomotionStack, action: np.ndarray, t_s: float) -> None:
+        """See the class docstring (the preset is the environment's to set)."""
+        inputs = GaitFootholdBodyAction.inputs(stack, action[1:18])
+        height = max(stack.config.swing_height_m + SWING_HEIGHT_RANGE_M * float(action[18]), 0.0)
+        stack.set_inputs(replace(inputs, swing_height_m=height), t_s)
 
 
 FLIP_STAGE_MM = (50.0, 80.0, 150.0)
@@ -278,6 +325,7 @@ ACTIONS: dict[str, ActionParameterization] = {
         GaitFootholdBodyAction(),
         GaitTimingAction(),
         GaitPresetAction(),
+        GaitPresetSwingAction(),
         ResidualAction(),
         FlipAction(),
     )

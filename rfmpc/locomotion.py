@@ -110,7 +110,9 @@ class LocomotionController:
         reference: the reference source (ramp, bound, ...).
         robot: geometry for the footholds.
         foothold_gain: k of eq. 50 (paper 0.5).
-        swing_height_m: apex of the swing-foot arc [m].
+        swing_height_m: apex of the swing-foot arc [m], above the chord from lift-off to foothold.
+            Each leg takes the value at its lift-off for the whole swing, so a change applies from
+            each leg's next swing on (a swing in flight keeps its curve).
         actuators: joint torque limits for :meth:`joint_torques`.
         swing_gains: the eq. 48 and 49 gains of the swing feet for :meth:`joint_torques`.
         leg_inertia: the four legs' links (FL, FR, HL, HR) for the eq. 47 feed-forward of
@@ -158,6 +160,7 @@ class LocomotionController:
         """(4, 3) added to the swing feet's targets [m], {S} (a residual policy's); None for none."""
         self._feet = robot.nominal_feet_world()
         self._liftoff = self._feet.copy()
+        self._swing_heights = np.full(4, float(swing_height_m))
         self._footholds = self._feet.copy()
         self._was_stance = np.ones(4, dtype=bool)
         self._next_mpc_s = -np.inf
@@ -171,7 +174,8 @@ class LocomotionController:
         return self.gait.in_stance(t_s)
 
     def _observe_feet(self, stance: np.ndarray, p_feet_world: np.ndarray, own: bool = False) -> None:
-        """Record the measured feet (4, 3) and the lift-off points of legs that just left stance.
+        """Record the measured feet (4, 3), and the lift-off points and swing heights of legs that
+        just left stance.
 
         ``own``: the arrays are the caller's to give away (fresh, never written again), so they are
         kept without a copy (the servo step's feet from the kinematics); a plant's own feet array
@@ -180,6 +184,7 @@ class LocomotionController:
         if any(was and not now for was, now in zip(self._was_stance.tolist(), stance.tolist())):
             lifted = self._was_stance & ~stance
             self._liftoff[lifted] = p_feet_world[lifted]
+            self._swing_heights[lifted] = self.swing_height_m
         self._was_stance = stance if own else stance.copy()
         self._feet = p_feet_world if own else p_feet_world.copy()
 
@@ -226,19 +231,19 @@ class LocomotionController:
             late = np.zeros(4, dtype=bool) if late_legs is None else late_legs(t_s)
             curves = swing_feet(
                 self._feet, self._liftoff, self._footholds, ~stance, late, progress, rate,
-                self.swing_height_m, self.touchdown_depth_m, getattr(self.gait, "late_depth_m", 0.0),
+                self._swing_heights, self.touchdown_depth_m, getattr(self.gait, "late_depth_m", 0.0),
             )  # fmt: skip
             return curves[0], curves[1], curves[2]
         position, velocity, acceleration = self._feet.tolist(), [[0.0] * 3] * 4, [[0.0] * 3] * 4
         late = late_legs(t_s).tolist() if late_legs is not None else [False] * 4
         liftoff, footholds = self._liftoff.tolist(), self._footholds.tolist()
         progress, rate = progress.tolist(), rate.tolist()
-        height, depth = self.swing_height_m, self.touchdown_depth_m
+        heights, depth = self._swing_heights.tolist(), self.touchdown_depth_m
         for leg, in_stance in enumerate(stance.tolist()):
             if in_stance:
                 continue
             p, velocity[leg], acceleration[leg] = swing_foot_point(
-                liftoff[leg], footholds[leg], progress[leg], rate[leg], height, depth
+                liftoff[leg], footholds[leg], progress[leg], rate[leg], heights[leg], depth
             )
             position[leg] = (p[0], p[1], p[2] - self.gait.late_depth_m) if late[leg] else p
         return np.array(position), np.array(velocity), np.array(acceleration)
@@ -309,7 +314,8 @@ class LocomotionController:
         mpc._check_inputs(state, p_feet_world, reference)
         footholds, code, steps, plan, predicted, swing = periodic_tick(
             t_s, state.R_world_from_body, state.omega_body, state.p_com_world, state.v_com_world,
-            p_feet_world, contact, self._was_stance, self._liftoff, schedule.timing_array, event,
+            p_feet_world, contact, self._was_stance, self._liftoff, self._swing_heights,
+            schedule.timing_array, event,
             contact[0], robot.shoulder_positions_body, self.foothold_gain * schedule.stance_duration_s,
             math.sqrt(robot.nominal_height_m / GRAVITY_MPS2), MAX_STEP_M,
             np.ascontiguousarray(self.foothold_offsets_world, dtype=float), self.footholds_in_mpc,

@@ -19,7 +19,7 @@ at the previous step (1/0), the time the leg's swing became late [s] (NaN while 
 ``schedule`` (7,): the four cycle starts c_i [s], the period, stance and swing durations [s] of
 the underlying :class:`rfmpc.gait.GaitSchedule`. ``constants`` (12,): thigh and shank lengths,
 foot radius [m], observer gain K_I [1/s], servo step [s], touchdown threshold [N m], earliest
-progress, late timeout [s], late depth, swing apex height, touchdown depth [m], friction
+progress, late timeout [s], late depth, swing apex height (the next swing's), touchdown depth [m], friction
 coefficient.
 """
 
@@ -119,7 +119,7 @@ def touchdown_fsm(t, residual, fsm, schedule, threshold, earliest, timeout):
 @njit
 def servo_front(t, q, dq, tau, measured_tau, quaternion, gyro, specific_force, est_p, est_v, anchors,
                 est_stance, legs, est_gains, est_constants, knee_inertia, initial_momentum, integral,
-                residual, fsm, schedule, constants, liftoff, was_stance):  # fmt: skip
+                residual, fsm, schedule, constants, liftoff, swing_heights, was_stance):  # fmt: skip
     """Everything of a servo step before the MPC tick; the state arrays are advanced in place.
 
     Args:
@@ -135,8 +135,9 @@ def servo_front(t, q, dq, tau, measured_tau, quaternion, gyro, specific_force, e
         knee_inertia, initial_momentum, integral, residual: the observer's
             (:class:`rfmpc.contact.KneeMomentumObserver`).
         fsm, schedule, constants: module docstring.
-        liftoff, was_stance: the controller's (4, 3) lift-off points and (4,) bool stance of its
-            last step.
+        liftoff, swing_heights, was_stance: the controller's (4, 3) lift-off points, (4,) swing
+            apex heights [m] and (4,) bool stance of its last step; a leg that leaves stance takes
+            its feet as lift-off point and the swing apex height of ``constants``.
 
     Returns:
         (code, R (3, 3), the new residual (4,), touchdown codes (4,), whether ``fsm`` changed,
@@ -174,16 +175,18 @@ def servo_front(t, q, dq, tau, measured_tau, quaternion, gyro, specific_force, e
     for leg in range(4):
         if was_stance[leg] and not stance[leg]:
             liftoff[leg, 0], liftoff[leg, 1], liftoff[leg, 2] = feet[leg, 0], feet[leg, 1], feet[leg, 2]
+            swing_heights[leg] = constants[9]
     return SERVO_FINITE, rotation, residual, events, changed, stance, feet
 
 
 @njit
 def servo_back(t, q, dq, rotation, gyro, est_p, est_v, stance, schedule, constants, legs, feet,
-               liftoff, footholds, forces, force_residual, swing_residual, torque_constants, gains,
-               links):  # fmt: skip
+               liftoff, swing_heights, footholds, forces, force_residual, swing_residual, torque_constants,
+               gains, links):  # fmt: skip
     """The torques of a servo step after the MPC tick (the plan's stance ``stance`` (4,) bool).
 
-    Swing legs follow their curves from ``liftoff`` to ``footholds`` (4, 3) at the event-based
+    Swing legs follow their curves from ``liftoff`` to ``footholds`` (4, 3), with apex heights
+    ``swing_heights`` (4,) [m], at the event-based
     plan's phase (progress 1 and ``late depth`` lower on late legs), stance legs keep ``feet``
     (4, 3); the servo tracks the foot sphere centres, ``swing_residual`` (4, 3) [m] added (an
     empty array for none). ``forces`` (4, 3) [N] of the latest tick plus ``force_residual`` (an
@@ -205,8 +208,8 @@ def servo_back(t, q, dq, rotation, gyro, est_p, est_v, stance, schedule, constan
         if not all_stance:
             progress[leg] = 0.0 if stance[leg] else 1.0 if late[leg] else scheduled_progress[leg]
         rate[leg] = swing_rate if not stance[leg] and progress[leg] < 1.0 else 0.0
-    curves = swing_feet(feet, liftoff, footholds, swinging, late, progress, rate, constants[9], constants[10],
-                        constants[8])  # fmt: skip
+    curves = swing_feet(feet, liftoff, footholds, swinging, late, progress, rate, swing_heights,
+                        constants[10], constants[8])  # fmt: skip
     position = curves[0]
     for leg in range(4):
         position[leg, 2] += constants[2]
@@ -229,8 +232,8 @@ def servo_back(t, q, dq, rotation, gyro, est_p, est_v, stance, schedule, constan
 @njit
 def servo_step(t, q, dq, tau, measured_tau, quaternion, gyro, specific_force, est_p, est_v, anchors,
                est_stance, legs, est_gains, est_constants, knee_inertia, initial_momentum, integral,
-               residual, fsm, schedule, constants, liftoff, was_stance, footholds, forces, force_residual,
-               swing_residual, torque_constants, gains, links):  # fmt: skip
+               residual, fsm, schedule, constants, liftoff, swing_heights, was_stance, footholds, forces,
+               force_residual, swing_residual, torque_constants, gains, links):  # fmt: skip
     """:func:`servo_front` then :func:`servo_back` on its feet, for a step without an MPC tick.
 
     Returns:
@@ -240,12 +243,12 @@ def servo_step(t, q, dq, tau, measured_tau, quaternion, gyro, specific_force, es
     code, rotation, residual, events, changed, stance, feet = servo_front(
         t, q, dq, tau, measured_tau, quaternion, gyro, specific_force, est_p, est_v, anchors, est_stance,
         legs, est_gains, est_constants, knee_inertia, initial_momentum, integral, residual, fsm, schedule,
-        constants, liftoff, was_stance,
+        constants, liftoff, swing_heights, was_stance,
     )  # fmt: skip
     if code != SERVO_FINITE:
         return code, rotation, residual, events, changed, stance, feet, np.zeros(12), False
     torques, finite = servo_back(
-        t, q, dq, rotation, gyro, est_p, est_v, stance, schedule, constants, legs, feet, liftoff, footholds,
-        forces, force_residual, swing_residual, torque_constants, gains, links,
+        t, q, dq, rotation, gyro, est_p, est_v, stance, schedule, constants, legs, feet, liftoff,
+        swing_heights, footholds, forces, force_residual, swing_residual, torque_constants, gains, links,
     )  # fmt: skip
     return code, rotation, residual, events, changed, stance, feet, torques, finite

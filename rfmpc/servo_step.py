@@ -118,7 +118,7 @@ class FusedServoStep:
             t, q, dq, _NONE if tau is None else tau, tau_measured is not None, quaternion, gyro,
             specific_force, est.p, est.v, est._anchors, est._stance, self._legs, *self._est_args,
             observer.inertia, observer._initial_momentum, observer._integral, observer.residual, self._fsm,
-            schedule, constants, c._liftoff, c._was_stance,
+            schedule, constants, c._liftoff, c._swing_heights, c._was_stance,
         )  # fmt: skip
         due = t >= c._next_mpc_s - 1e-9
         if due:
@@ -142,7 +142,7 @@ class FusedServoStep:
             c._next_mpc_s = t + period if np.isinf(c._next_mpc_s) else c._next_mpc_s + period
             torques, finite = servo_back(
                 t, q, dq, rotation, gyro, est.p, est.v, stance, schedule, constants, self._legs, feet,
-                c._liftoff, *self._back_tail(),
+                c._liftoff, c._swing_heights, *self._back_tail(),
             )  # fmt: skip
         c._last_torques = torques
         return (torques if finite else None), body

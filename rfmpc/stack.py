@@ -480,6 +480,8 @@ class StackInputs:
         force_residual_world: (4, 3) added to the MPC's stance forces [N], {S} (kept in the friction
             pyramid); None for none.
         swing_residual_world: (4, 3) added to the swing feet's targets [m], {S}; None for none.
+        swing_height_m: apex of the swing-foot arc [m], >= 0, taken by each leg at its next lift-off
+            (a swing in flight keeps its curve); None keeps the configured one.
         flip_plan_stage_mm: the backflip's plan by stage height [mm] (taken only before the flip
             starts); None keeps the current one.
         flip_force_scale: factor on the backflip plan's forces in the MPC reference.
@@ -495,6 +497,7 @@ class StackInputs:
     pitch_offset_rad: float = 0.0
     force_residual_world: np.ndarray | None = None
     swing_residual_world: np.ndarray | None = None
+    swing_height_m: float | None = None
     flip_plan_stage_mm: float | None = None
     flip_force_scale: float = 1.0
     landing_height_m: float | None = None
@@ -749,8 +752,15 @@ class LocomotionStack:
         change only before it starts).
 
         Raises:
-            ConfigError: a duration that is not positive and finite.
+            ConfigError: a duration that is not positive and finite, or a swing height that is not
+                finite and >= 0.
         """
+        swing_height = self.config.swing_height_m if inputs.swing_height_m is None else inputs.swing_height_m
+        number = isinstance(swing_height, (int, float, np.floating, np.integer))
+        if isinstance(swing_height, bool) or not number:
+            raise ConfigError(f"swing_height_m must be a number or None, got {inputs.swing_height_m!r}")
+        if not (math.isfinite(swing_height) and swing_height >= 0.0):
+            raise ConfigError(f"swing_height_m must be finite and >= 0, got {inputs.swing_height_m!r}")
         self._reference.height_m = float(inputs.height_offset_m)
         self._reference.pitch_rad = float(inputs.pitch_offset_rad)
         if isinstance(self.controller, BackflipController):
@@ -779,6 +789,7 @@ class LocomotionStack:
         self.controller.foothold_offsets_world = np.zeros((4, 3)) if offsets is None else offsets
         self.controller.force_residual_world = inputs.force_residual_world
         self.controller.swing_residual_world = inputs.swing_residual_world
+        self.controller.swing_height_m = float(swing_height)
         if self._ramp is not None:
             spec = self.config.reference
             dvx, dvy, dyaw = inputs.command_offset

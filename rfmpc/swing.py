@@ -124,12 +124,13 @@ _swing_foot_point = njit(swing_foot_point)
 
 @njit
 def swing_feet(
-    feet, liftoff, footholds, swinging, lowered, progress, rate, height_m, touchdown_depth_m, late_m
+    feet, liftoff, footholds, swinging, lowered, progress, rate, heights_m, touchdown_depth_m, late_m
 ):
     """(3, 4, 3) desired position [m], velocity [m/s] and acceleration [m/s^2] in {S} of four feet:
     the legs in ``swinging`` (4,) bool on their swing curves (:func:`swing_foot_point`) from
-    ``liftoff`` to ``footholds`` (4, 3) at ``progress`` and ``rate`` (4,) [1/s], those also in
-    ``lowered`` ``late_m`` [m] lower; the others at ``feet`` (4, 3), at rest."""
+    ``liftoff`` to ``footholds`` (4, 3) at ``progress`` and ``rate`` (4,) [1/s] with apex heights
+    ``heights_m`` (4,) [m], those also in ``lowered`` ``late_m`` [m] lower; the others at ``feet``
+    (4, 3), at rest."""
     out = np.zeros((3, 4, 3))
     for leg in range(4):
         if not swinging[leg]:
@@ -138,7 +139,7 @@ def swing_feet(
         p, v, a = _swing_foot_point(
             (liftoff[leg, 0], liftoff[leg, 1], liftoff[leg, 2]),
             (footholds[leg, 0], footholds[leg, 1], footholds[leg, 2]),
-            progress[leg], rate[leg], height_m, touchdown_depth_m,
+            progress[leg], rate[leg], heights_m[leg], touchdown_depth_m,
         )  # fmt: skip
         out[0, leg, 0], out[0, leg, 1], out[0, leg, 2] = p[0], p[1], p[2] - late_m if lowered[leg] else p[2]
         out[1, leg, 0], out[1, leg, 1], out[1, leg, 2] = v

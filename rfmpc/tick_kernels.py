@@ -24,9 +24,9 @@ from rfmpc.swing import swing_feet
 
 
 @njit
-def periodic_tick(t, R, omega, p, v, p_feet, contact, was_stance, liftoff, schedule, event, event_stance,
-                  shoulders, feedforward, capture, max_step_m, offsets, footholds_in_mpc, swing_height_m,
-                  touchdown_depth_m, late_depth_m, u_op,
+def periodic_tick(t, R, omega, p, v, p_feet, contact, was_stance, liftoff, swing_heights, schedule, event,
+                  event_stance, shoulders, feedforward, capture, max_step_m, offsets, footholds_in_mpc,
+                  swing_height_m, touchdown_depth_m, late_depth_m, u_op,
                   R_ref, p_ref, v_ref, omega_ref, u_ref, mpc_contact, mass, inertia, dt_inv_inertia, dt,
                   gravity_dt, fz_max_factor, pyramid, q_diag, r_diag, leg_step_rows, max_iter, A, B,
                   d):  # fmt: skip
@@ -34,14 +34,16 @@ def periodic_tick(t, R, omega, p, v, p_feet, contact, was_stance, liftoff, sched
 
     Args:
         p_feet: (4, 3) the measured feet; contact: (N, 4) bool the contact schedule of the tick.
-        was_stance, liftoff: the controller's (4,) bool stance of its last step and (4, 3) lift-off
-            points (updated in place for the legs that left stance).
+        was_stance, liftoff, swing_heights: the controller's (4,) bool stance of its last step,
+            (4, 3) lift-off points and (4,) swing apex heights [m] (updated in place for the legs
+            that left stance: their feet, and ``swing_height_m``).
         schedule: (7,) the gait (:mod:`rfmpc.servo_kernels`).
         event, event_stance: the plan is event-based, its (4,) bool stance now; else the schedule's.
         shoulders, feedforward, capture, max_step_m, offsets: the foothold heuristic's
             (:func:`rfmpc.foothold.touchdown_footholds`).
         footholds_in_mpc: the MPC takes each swing leg's foothold as its lever arm.
-        swing_height_m, touchdown_depth_m, late_depth_m: the swing curves' (the last for late legs).
+        swing_height_m: the apex height [m] a leg that leaves stance now takes for its swing.
+        touchdown_depth_m, late_depth_m: the swing curves' (the last for late legs).
         u_op ... d: the arguments of :func:`rfmpc.qp_kernels.operating_point_update` after the
             body state (the operating-point forces, then :meth:`rfmpc.mpc.RFMPC.fused_arguments`;
             the feet between them are ``p_feet``, or the footholds of the swing legs).
@@ -53,6 +55,7 @@ def periodic_tick(t, R, omega, p, v, p_feet, contact, was_stance, liftoff, sched
     for leg in range(4):
         if was_stance[leg] and not contact[0, leg]:
             liftoff[leg, 0], liftoff[leg, 1], liftoff[leg, 2] = p_feet[leg, 0], p_feet[leg, 1], p_feet[leg, 2]
+            swing_heights[leg] = swing_height_m
     scheduled, progress = scheduled_phase(t, schedule)
     swing_s = schedule[6]
     swing_rate = 1.0 / swing_s if swing_s > 0.0 else 0.0
@@ -78,6 +81,6 @@ def periodic_tick(t, R, omega, p, v, p_feet, contact, was_stance, liftoff, sched
         dt_inv_inertia, dt, gravity_dt, fz_max_factor, pyramid, q_diag, r_diag, leg_step_rows, max_iter, A, B,
         d,
     )  # fmt: skip
-    curves = swing_feet(p_feet, liftoff, footholds, swinging, late, progress, rate, swing_height_m,
+    curves = swing_feet(p_feet, liftoff, footholds, swinging, late, progress, rate, swing_heights,
                         touchdown_depth_m, late_depth_m)  # fmt: skip
     return footholds, code, steps, plan, predicted, curves[0]

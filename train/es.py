@@ -7,13 +7,15 @@ CMA-ES on the speed-sweep benchmark's own measures.
         [--population 8] [--sigma 0.4] [--seed 0] [--workers K] [--seconds 10]
         [--resume DIR/checkpoint.pkl]
 
-**The policy** (:class:`GaitTable`). An action of :class:`policies.actions.GaitPresetAction`
-(18 entries: the gait preset, then gait timing, footholds and body offsets) that depends only on
+**The policy** (:class:`GaitTable`). An action of :class:`policies.actions.GaitPresetSwingAction`
+(19 entries: the gait preset, gait timing, footholds, body offsets and the swing apex height) that
+depends only on
 the commanded forward speed vx, the observation's entry :data:`COMMAND_VX_INDEX`: piecewise linear
 between the speed knots, constant beyond them, and constant within an episode. This is the shape of
 the gait policies that pick gait and timing from the commanded speed (e.g. Yang et al., CoRL 2021,
 who also trained theirs with an evolution strategy). :data:`TUNED_ENTRIES` are learned: the preset,
-stance and swing durations, the velocity-command offset, body height and pitch; the per-leg phase
+stance and swing durations, the velocity-command offset, body height and pitch, and the swing apex
+height; the per-leg phase
 shifts and the foothold residuals stay zero (a constant phase shift would drift the gait every
 decision).
 
@@ -54,24 +56,24 @@ from pathlib import Path
 
 import numpy as np
 
-from policies.actions import GaitPresetAction
+from policies.actions import GaitPresetSwingAction
 from policies.export import OneLineArgumentParser
 from rfmpc.cli_args import finite_float, int_at_least, seed_int
 
 COMMAND_VX_INDEX = 48
 """Index of the commanded forward speed vx [m/s] in a velocity env's observation (after the body
 state 16, joints 24 and gait phase 8)."""
-ACTION = GaitPresetAction()
-TUNED_ENTRIES = (0, 1, 2, 15, 16, 17)
-"""Entries of the 18-entry action the evolution strategy sets: gait preset, stance and swing
-duration, velocity-command offset, body height and pitch offsets."""
-STEP_SCALES = (0.5, 0.33, 0.33, 1.0, 1.0, 0.33)
+ACTION = GaitPresetSwingAction()
+TUNED_ENTRIES = (0, 1, 2, 15, 16, 17, 18)
+"""Entries of the 19-entry action the evolution strategy sets: gait preset, stance and swing
+duration, velocity-command offset, body height and pitch offsets, swing apex height."""
+STEP_SCALES = (0.5, 0.33, 0.33, 1.0, 1.0, 0.33, 1.0)
 """CMA-ES's initial standard deviation of each of :data:`TUNED_ENTRIES`, in units of ``sigma``:
 small on the preset (so that a search started on a preset stays mostly on it), the timing and the
 pitch, to which the bound is sensitive (measured: at 1.4 m/s every bound candidate with
 ``sigma`` 0.3 on all entries fell)."""
 PRESET_ENTRIES = {"own gait": 0.0, "running_trot": 0.5, "bound": 5.0 / 6.0}
-"""Entry 0 of :class:`policies.actions.GaitPresetAction` that picks each pure preset (mid-range)."""
+"""Entry 0 of :class:`policies.actions.GaitPresetSwingAction` that picks each pure preset (mid-range)."""
 TASK = "speed-sweep"
 BACKEND = "pybullet"
 FALL_COST = 10.0
@@ -89,7 +91,7 @@ class GaitTable:
 
     Attributes:
         knots_mps: (K,) increasing commanded forward speeds [m/s].
-        values: (K, 18) the action at each knot, entries in [-1, 1].
+        values: (K, A) the action at each knot (A entries of the action ``action_name``), in [-1, 1].
     """
 
     knots_mps: tuple[float, ...]
@@ -97,13 +99,13 @@ class GaitTable:
     action_name: str = ACTION.name
 
     def action(self, vx_mps: float) -> np.ndarray:
-        """(18,) float32 the action at commanded speed ``vx_mps`` (linear between knots, constant beyond)."""
+        """(A,) float32 the action at commanded speed ``vx_mps`` (linear between knots, constant beyond)."""
         values = np.asarray(self.values, dtype=float)
         knots = np.asarray(self.knots_mps, dtype=float)
         return np.array([np.interp(vx_mps, knots, column) for column in values.T], dtype=np.float32)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """(18,) the action for observation ``obs`` (its speed command)."""
+        """(A,) the action for observation ``obs`` (its speed command)."""
         return self.action(float(obs[COMMAND_VX_INDEX]))
 
 
@@ -229,7 +231,7 @@ def _new_state(config: ESConfig) -> dict:
 
     from train.benchmark import run_all
 
-    starts = [np.array([entry, 0, 0, 0, 0, 0], dtype=float) for entry in PRESET_ENTRIES.values()]
+    starts = [np.array([entry] + [0.0] * (len(TUNED_ENTRIES) - 1)) for entry in PRESET_ENTRIES.values()]
     results = run_all(_jobs(config, 0, [starts] * len(config.knots_mps)), config.workers)
     bounds = np.tile([-1.0, 1.0], (len(TUNED_ENTRIES), 1))
     optimisers, start = [], []

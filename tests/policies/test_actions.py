@@ -72,7 +72,8 @@ def test_check_env_passes_with_the_gait_timing_action(backend):
 
 def test_an_unknown_or_malformed_parameterisation_is_refused():
     assert set(ACTIONS) == {
-        "gait_footholds_body", "gait_timing", "gait_preset_footholds_body", "residual", "flip_reference"
+        "gait_footholds_body", "gait_timing", "gait_preset_footholds_body",
+        "gait_preset_footholds_body_swing", "residual", "flip_reference",
     }  # fmt: skip
     assert isinstance(action_parameterization("gait_timing"), GaitTimingAction)
     custom = GaitFootholdBodyAction()
@@ -134,6 +135,28 @@ def test_a_gait_preset_chosen_at_the_first_decision_is_that_preset_exactly(entry
     own = _states(choosing, np.zeros(18, dtype=np.float32))  # the next episode: back to the env's gait
     default = gymnasium.make("Panther/Trot-v0", backend="srb", command=(1.0, 0, 0))
     np.testing.assert_array_equal(own, _states(default, np.zeros(17, dtype=np.float32)))
+
+
+@pytest.mark.parametrize("backend", ["srb", "pybullet"])
+def test_the_swing_action_is_the_preset_action_plus_a_swing_apex_each_leg_takes_at_lift_off(backend):
+    swing = gymnasium.make("Panther/Trot-v0", backend=backend, action="gait_preset_footholds_body_swing")
+    preset = gymnasium.make("Panther/Trot-v0", backend=backend, action="gait_preset_footholds_body")
+    rng = np.random.default_rng(5)
+    action = np.zeros(19, dtype=np.float32)
+    action[1:18] = rng.uniform(-0.3, 0.3, 17)  # the own gait (entry 0), retimed, stepped, offset
+    np.testing.assert_array_equal(_states(swing, action), _states(preset, action[:18]))
+    controller = swing.unwrapped.stack.controller
+    lower = action.copy()
+    lower[18] = -0.75  # 6 cm - 0.75 * 4 cm = 3 cm
+    in_flight = ~controller._was_stance
+    swing.step(lower)
+    assert controller.swing_height_m == pytest.approx(0.03)
+    np.testing.assert_array_equal(controller._swing_heights[in_flight & ~controller._was_stance], 0.06)
+    for _ in range(25):  # 1 s: every leg has lifted off again
+        swing.step(lower)
+    np.testing.assert_allclose(controller._swing_heights, 0.03)
+    for env in (swing, preset):
+        env.close()
 
 
 def test_the_gait_preset_entry_is_read_at_the_first_decision_only():

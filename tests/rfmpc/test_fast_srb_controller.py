@@ -101,22 +101,24 @@ def test_touchdown_footholds_are_the_python_footholds():
 
 
 def test_swing_feet_are_the_python_swing_curves():
-    """Swing legs on their curves (late ones lowered), stance legs at rest at their feet."""
+    """Swing legs on their curves, each with its own apex height (late ones lowered), stance legs at
+    rest at their feet."""
     rng = np.random.default_rng(3)
-    height, depth, late_m = 0.06, 0.002, 0.01
+    depth, late_m = 0.002, 0.01
     for _ in range(300):
         feet, liftoff, footholds = (rng.normal(0.0, 0.2, (4, 3)) for _ in range(3))
         swinging, lowered = rng.random(4) < 0.6, rng.random(4) < 0.3
         progress, rate = rng.uniform(-0.1, 1.1, 4), rng.uniform(0.0, 8.0, 4)
+        heights = rng.uniform(0.0, 0.1, 4)
         actual = swing_feet(
-            feet, liftoff, footholds, swinging, lowered, progress, rate, height, depth, late_m
+            feet, liftoff, footholds, swinging, lowered, progress, rate, heights, depth, late_m
         )
         for leg in range(4):
             if not swinging[leg]:
                 np.testing.assert_array_equal(actual[:, leg], [feet[leg], np.zeros(3), np.zeros(3)])
                 continue
             p, v, a = swing_foot_point(
-                liftoff[leg].tolist(), footholds[leg].tolist(), progress[leg], rate[leg], height, depth
+                liftoff[leg].tolist(), footholds[leg].tolist(), progress[leg], rate[leg], heights[leg], depth
             )
             p = (p[0], p[1], p[2] - late_m) if lowered[leg] else p
             np.testing.assert_allclose(actual[:, leg], [p, v, a], rtol=0, atol=1e-12)

@@ -1,5 +1,6 @@
 """rfmpc.stack: the robot stack from Measurement to JointCommand, with no simulator in the process."""
 
+import math
 import subprocess
 import sys
 import textwrap
@@ -251,6 +252,19 @@ def test_inputs_retime_the_gait_only_after_the_start_up_stance_and_shift_the_com
     assert stack.velocity_command.vx == pytest.approx(config.reference.vx_mps + 0.2)
     stack.set_inputs(StackInputs(), stack.gait.startup_end_s + 0.05)  # back to the gait's own timing
     assert stack.gait.params.stance_s == WALKING_TROT.stance_s
+
+
+def test_a_swing_height_input_sets_the_next_swings_and_bad_ones_are_refused_changing_nothing():
+    stack = LocomotionStack.from_config(preset("walking_trot", "sim"))
+    stack.reset(standing_measurement())
+    stack.set_inputs(StackInputs(swing_height_m=0.03, height_offset_m=0.01), 0.1)
+    assert stack.controller.swing_height_m == 0.03 and stack.body_offsets[0] == 0.01
+    for bad in (-0.01, math.nan, math.inf, "0.03", True):
+        with pytest.raises(ConfigError, match="swing_height_m"):
+            stack.set_inputs(StackInputs(swing_height_m=bad, height_offset_m=0.02), 0.2)
+        assert stack.controller.swing_height_m == 0.03 and stack.body_offsets[0] == 0.01
+    stack.set_inputs(StackInputs(), 0.3)  # None: the configured apex
+    assert stack.controller.swing_height_m == stack.config.swing_height_m
 
 
 def test_a_stack_config_is_frozen_and_replaceable():

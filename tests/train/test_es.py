@@ -12,14 +12,22 @@ import pytest
 
 import envs  # noqa: F401 - registers the ids
 from train.benchmark import run_episode
-from train.es import COMMAND_VX_INDEX, GaitTable, episode_cost, main, table_from_means, table_model
+from train.es import (
+    COMMAND_VX_INDEX,
+    TUNED_ENTRIES,
+    GaitTable,
+    episode_cost,
+    main,
+    table_from_means,
+    table_model,
+)  # fmt: skip
 
 KNOTS = (0.2, 0.7, 1.5)
 
 
 def _table() -> GaitTable:
     rng = np.random.default_rng(0)
-    return table_from_means(KNOTS, list(rng.uniform(-1.0, 1.0, size=(len(KNOTS), 6))))
+    return table_from_means(KNOTS, list(rng.uniform(-1.0, 1.0, size=(len(KNOTS), len(TUNED_ENTRIES)))))
 
 
 def test_the_speed_command_sits_where_the_table_reads_it():
@@ -39,7 +47,7 @@ def test_the_table_is_piecewise_linear_between_knots_and_constant_beyond():
 
 
 def test_the_sb3_model_acts_exactly_as_the_table():
-    env = gymnasium.make("Panther/Trot-v0", backend="srb", action="gait_preset_footholds_body")
+    env = gymnasium.make("Panther/Trot-v0", backend="srb", action="gait_preset_footholds_body_swing")
     table = _table()
     model = table_model(table, env)
     obs, _ = env.reset(seed=0)
@@ -72,7 +80,7 @@ def test_a_tiny_run_writes_its_model_and_resumes(tmp_path, capsys):
     assert saved["generations_done"] == 2 and saved["episodes"] == 3 + 2 * 4 and saved["knots_mps"] == [0.4]
     assert saved["start"][0]["preset"] in ("own gait", "running_trot", "bound")
     meta = json.loads((out / "model.meta.json").read_text())
-    assert meta["action"] == "gait_preset_footholds_body" and meta["backend"] == "pybullet"
+    assert meta["action"] == "gait_preset_footholds_body_swing" and meta["backend"] == "pybullet"
     assert (out / "curve.png").stat().st_size > 0
     result = run_episode("speed-sweep", str(out / "model.zip"), 5, 0, {"vx_mps": 0.4}, "srb", 0.5)
     assert result["survived"]  # the benchmark built the env on the policy's own action space
