@@ -1,0 +1,423 @@
+"""The safety supervisor: what may go to the motors, decided every tick.
+
+The same :class:`SafetySupervisor` stands between the controller and the wire on the robot and in
+simulation. Its rules:
+
+* **Damping by default.** :meth:`SafetySupervisor.command` starts every tick from the damping
+  command (mode DAMP: kp = 0, tau_ff = 0, kd = ``kd_safe``); only a validated command of the
+  controller, while armed and fault-free, replaces it.
+* **Latched faults.** A fault (:class:`Fault`) holds damping until :meth:`clear_faults`, an
+  explicit act that succeeds only once the fault's cause is gone, and then :meth:`arm`, which
+  ramps the joints from where they are to the stand over ``ramp_s`` before the controller's
+  commands pass again. A fault during the ramp latches as any other.
+* **The measurement's checks** (:meth:`observe`, on every accepted STATE frame): the robot's own
+  fault bits, the IMU (quaternion norm, rate and specific force within their limits, and not frozen
+  while the joints move), encoder jumps, joint speed, joint range, motor temperature, battery
+  voltage and body tilt.
+* **Watchdogs** (:meth:`tick`, every control tick): a state older than ``state_timeout_s`` and an
+  e-stop heartbeat older than ``heartbeat_timeout_s`` are faults while armed; a pressed e-stop is
+  one at once (:meth:`press_estop`), and releasing it alone resumes nothing.
+* **The command gate** (:meth:`command`): a non-finite value, a negative or excessive gain, or a
+  torque beyond twice ``tau_max`` is a fault; a torque between one and two ``tau_max`` is clipped
+  and a position target beyond the joint range is moved into it, each counted.
+
+Times are the caller's monotonic clock [s]; joints (12,) in the order FL, FR, HL, HR, each (abad,
+hip, knee).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import Counter
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from deploy.protocol import MODE_ACTIVE, MODE_DAMP, StateFrame
+from rfmpc.robot import JOINT_LIMITS_RAD
+from rfmpc.stack import JointCommand
+
+N_JOINTS = 12
+_LEG_JOINTS = ("abad", "hip", "knee")
+JOINT_MIN_RAD = tuple(float(JOINT_LIMITS_RAD[name][0]) for _ in range(4) for name in _LEG_JOINTS)
+JOINT_MAX_RAD = tuple(float(JOINT_LIMITS_RAD[name][1]) for _ in range(4) for name in _LEG_JOINTS)
+
+
+class Fault(enum.IntFlag):
+    """The latched faults, one bit each."""
+
+    STATE_STALE = enum.auto()
+    ROBOT = enum.auto()
+    IMU_INVALID = enum.auto()
+    IMU_FROZEN = enum.auto()
+    ENCODER_JUMP = enum.auto()
+    JOINT_SPEED = enum.auto()
+    JOINT_RANGE = enum.auto()
+    OVER_TEMPERATURE = enum.auto()
+    BATTERY = enum.auto()
+    TILT = enum.auto()
+    ESTOP = enum.auto()
+    HEARTBEAT = enum.auto()
+    COMMAND = enum.auto()
+    CONTROLLER = enum.auto()
+
+
+class Mode(enum.Enum):
+    """The supervisor's mode: damping, ramping to the stand, or passing the controller's commands."""
+
+    DISARMED = "disarmed"
+    RAMPING = "ramping"
+    ACTIVE = "active"
+
+
+class SafetyConfigError(ValueError):
+    """A safety configuration that does not validate; nothing arms with it."""
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Every limit of the supervisor, validated when made (and by :meth:`from_mapping`).
+
+    Attributes:
+        control_period_s: the controller's tick T_c [s].
+        bridge_period_s: the robot's state period T_b [s].
+        state_timeout_s: W_state, the oldest state the controller may act on [s] (3 T_b).
+        heartbeat_timeout_s: the e-stop source's heartbeat timeout [s].
+        ramp_s: the ramp to the stand after arming [s], >= 1.
+        kd_safe: the damping command's joint damping [N m s/rad].
+        stand_kp, stand_kd: the ramp's joint gains [N m/rad], [N m s/rad].
+        q_min_rad, q_max_rad: (12,) joint ranges [rad]; measured angles beyond them by more than
+            ``q_margin_rad`` are a fault (and refuse arming), commanded targets are moved into them.
+        q_margin_rad: slack on the measured joint range [rad].
+        dq_max_radps: joint speed limit [rad/s] (measured peak in a clean 0.8 m/s PyBullet trot:
+            30 rad/s, in the swing legs).
+        jump_margin_rad: an encoder step beyond dq_max * dt + this is a jump [rad].
+        tau_max_nm: joint torque limit [N m]; commands beyond it are clipped, beyond twice it a fault.
+        kp_max, kd_max: the largest gains a command may carry [N m/rad], [N m s/rad].
+        tilt_max_rad: the largest angle of the body's z axis from the vertical [rad].
+        gyro_max_radps: IMU rate limit [rad/s] (bounding peaks at 4.5 rad/s on PyBullet).
+        acc_max_mps2: IMU specific-force limit, below its saturation [m/s^2].
+        quat_norm_tolerance: allowed | |q| - 1 | of the IMU quaternion.
+        imu_freeze_s: an IMU sample repeated this long while a joint moves faster than
+            ``imu_freeze_motion_radps`` is a frozen IMU [s].
+        imu_freeze_motion_radps: see ``imu_freeze_s``.
+        temp_warn_c, temp_crit_c: above the first no arming, above the second a fault [deg C].
+        vbus_low_v, vbus_crit_v: below the first no arming, below the second a fault [V].
+    """
+
+    control_period_s: float = 0.004
+    bridge_period_s: float = 0.002
+    state_timeout_s: float = 0.006
+    heartbeat_timeout_s: float = 0.2
+    ramp_s: float = 1.0
+    kd_safe: float = 0.5
+    stand_kp: float = 20.0
+    stand_kd: float = 0.5
+    q_min_rad: tuple[float, ...] = JOINT_MIN_RAD
+    q_max_rad: tuple[float, ...] = JOINT_MAX_RAD
+    q_margin_rad: float = 0.05
+    dq_max_radps: float = 40.0
+    jump_margin_rad: float = 0.05
+    tau_max_nm: float = 12.0
+    kp_max: float = 100.0
+    kd_max: float = 10.0
+    tilt_max_rad: float = 1.0
+    gyro_max_radps: float = 10.0
+    acc_max_mps2: float = 150.0
+    quat_norm_tolerance: float = 0.05
+    imu_freeze_s: float = 0.01
+    imu_freeze_motion_radps: float = 0.5
+    temp_warn_c: float = 70.0
+    temp_crit_c: float = 85.0
+    vbus_low_v: float = 21.0
+    vbus_crit_v: float = 19.5
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("q_min_rad", "q_max_rad"):
+                array = np.asarray(value, dtype=float) if _numbers(value) else None
+                if array is None or array.shape != (N_JOINTS,) or not np.isfinite(array).all():
+                    raise SafetyConfigError(f"SafetyConfig.{f.name} must be 12 finite angles, got {value!r}")
+                object.__setattr__(self, f.name, tuple(float(x) for x in array))
+            elif isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise SafetyConfigError(f"SafetyConfig.{f.name} must be a finite number, got {value!r}")
+        signed = ("q_min_rad", "q_max_rad", "temp_warn_c", "temp_crit_c", "q_margin_rad", "kd_safe")
+        for name in (f.name for f in fields(self) if f.name not in signed):
+            if getattr(self, name) <= 0.0:
+                raise SafetyConfigError(f"SafetyConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        rules = (
+            (self.kd_safe >= 0.0, "kd_safe must be >= 0"),
+            (self.q_margin_rad >= 0.0, "q_margin_rad must be >= 0"),
+            (all(lo < hi for lo, hi in zip(self.q_min_rad, self.q_max_rad)), "q_min_rad must be < q_max_rad"),
+            (self.ramp_s >= 1.0, "ramp_s must be >= 1 s"),
+            (self.temp_warn_c < self.temp_crit_c, "temp_warn_c must be below temp_crit_c"),
+            (self.vbus_crit_v < self.vbus_low_v, "vbus_crit_v must be below vbus_low_v"),
+            (max(self.kd_safe, self.stand_kd) <= self.kd_max, "kd_safe and stand_kd must be <= kd_max"),
+            (self.stand_kp <= self.kp_max, "stand_kp must be <= kp_max"),
+            (self.tilt_max_rad <= math.pi, "tilt_max_rad must be <= pi"),
+            (self.state_timeout_s >= self.bridge_period_s, "state_timeout_s must be >= bridge_period_s"),
+        )  # fmt: skip
+        for holds, message in rules:
+            if not holds:
+                raise SafetyConfigError(f"SafetyConfig: {message}")
+
+    @classmethod
+    def from_mapping(cls, mapping: dict) -> SafetyConfig:
+        """A config from a mapping (a loaded JSON or TOML file): every key a field, the others
+        their defaults.
+
+        Raises:
+            SafetyConfigError: an unknown key, or a value that does not validate.
+        """
+        if not isinstance(mapping, dict):
+            raise SafetyConfigError(f"a safety config must be a mapping, got {type(mapping).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(mapping) - known)
+        if unknown:
+            raise SafetyConfigError(f"unknown safety config keys {unknown}; known: {sorted(known)}")
+        return cls(**mapping)
+
+
+def _numbers(value) -> bool:
+    try:
+        np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+class SafetySupervisor:
+    """Decides each tick's motor command (see the module docstring).
+
+    Args:
+        config: the limits.
+        stand_q: (12,) the stand's joint angles [rad], the ramp's end (within the joint range).
+
+    Attributes:
+        mode: :class:`Mode`.
+        faults: the latched :class:`Fault` bits.
+        counters: ``clipped_torque``, ``clamped_target``, ``damping`` (ticks that sent damping),
+            ``ramp``, ``active`` and one per fault kind raised (``fault_<name>``).
+        refusal: why the last :meth:`arm` or :meth:`clear_faults` refused (empty when it did not).
+
+    Raises:
+        SafetyConfigError: ``stand_q`` is not 12 finite angles within the joint range.
+    """
+
+    def __init__(self, config: SafetyConfig, stand_q: np.ndarray) -> None:
+        self.config = config
+        stand = np.asarray(stand_q, dtype=float) if _numbers(stand_q) else None
+        self._q_min, self._q_max = np.array(config.q_min_rad), np.array(config.q_max_rad)
+        if stand is None or stand.shape != (N_JOINTS,) or not np.isfinite(stand).all():
+            raise SafetyConfigError(f"stand_q must be 12 finite angles, got {stand_q!r}")
+        if ((stand < self._q_min) | (stand > self._q_max)).any():
+            raise SafetyConfigError("stand_q must lie within the joint range")
+        self.stand_q = stand
+        self.mode = Mode.DISARMED
+        self.faults = Fault(0)
+        self.counters: Counter[str] = Counter()
+        self.refusal = ""
+        self._state: StateFrame | None = None
+        self._state_t: float | None = None
+        self._imu_since: float | None = None
+        self._heartbeat_t: float | None = None
+        self._estop_pressed = False
+        self._ramp_start_t = 0.0
+        self._ramp_from = stand.copy()
+        self._damping = JointCommand.damping(config.kd_safe)
+
+    # --- faults -----------------------------------------------------------------------------------
+    def _raise(self, fault: Fault) -> None:
+        if not fault & self.faults:
+            self.counters[f"fault_{fault.name.lower()}"] += 1
+        self.faults |= fault
+        if self.mode is not Mode.DISARMED:
+            self.mode = Mode.DISARMED
+
+    def _state_faults(self, t_s: float, state: StateFrame, previous: StateFrame | None) -> Fault:
+        """The faults ``state`` shows on its own and against the previous state (at ``self._state_t``)."""
+        c, found = self.config, Fault(0)
+        if state.fault_bits:
+            found |= Fault.ROBOT
+        quat = np.asarray(state.quat_wxyz, dtype=float)
+        imu = np.concatenate([quat, state.gyro, state.acc])
+        norm = float(np.linalg.norm(quat)) if np.isfinite(quat).all() else math.nan
+        if not (
+            np.isfinite(imu).all() and abs(norm - 1.0) <= c.quat_norm_tolerance
+            and np.abs(state.gyro).max() <= c.gyro_max_radps and np.abs(state.acc).max() <= c.acc_max_mps2
+        ):  # fmt: skip
+            found |= Fault.IMU_INVALID
+        q, dq = np.asarray(state.q, dtype=float), np.asarray(state.dq, dtype=float)
+        if not (np.isfinite(q).all() and np.isfinite(dq).all()) or np.abs(dq).max() > c.dq_max_radps:
+            found |= Fault.JOINT_SPEED
+        if not ((q >= self._q_min - c.q_margin_rad) & (q <= self._q_max + c.q_margin_rad)).all():
+            found |= Fault.JOINT_RANGE
+        if previous is not None:
+            dt = max(t_s - self._state_t, 0.0)
+            if (np.abs(q - previous.q) > c.dq_max_radps * dt + c.jump_margin_rad).any():
+                found |= Fault.ENCODER_JUMP
+            same_imu = np.array_equal(imu, np.concatenate([previous.quat_wxyz, previous.gyro, previous.acc]))
+            moving = np.abs(dq).max() > c.imu_freeze_motion_radps
+            if same_imu and moving:
+                self._imu_since = self._state_t if self._imu_since is None else self._imu_since
+                if t_s - self._imu_since >= c.imu_freeze_s - 1e-9:
+                    found |= Fault.IMU_FROZEN
+            else:
+                self._imu_since = None
+        if not np.isfinite(state.temp).all() or np.max(state.temp) > c.temp_crit_c:
+            found |= Fault.OVER_TEMPERATURE
+        if not math.isfinite(state.vbus) or state.vbus < c.vbus_crit_v:
+            found |= Fault.BATTERY
+        if not Fault.IMU_INVALID & found:
+            _, x, y, _ = quat / norm
+            cos_tilt = 1.0 - 2.0 * (x * x + y * y)  # R[2, 2]: the body z axis against the vertical
+            if cos_tilt < math.cos(c.tilt_max_rad):
+                found |= Fault.TILT
+        return found
+
+    def observe(self, t_s: float, state: StateFrame) -> Fault:
+        """Check an accepted STATE frame received at ``t_s``; latch and return the faults it shows.
+
+        While disarmed, only the faults that would make arming unsafe latch (the robot's fault
+        bits, an invalid or frozen IMU, encoder jumps, over-temperature, a critical battery); the
+        joint range, speed and tilt refuse arming instead (:meth:`arm`)."""
+        found = self._state_faults(t_s, state, self._state)
+        self._state, self._state_t = state, t_s
+        if self.mode is Mode.DISARMED:
+            found &= ~(Fault.JOINT_RANGE | Fault.JOINT_SPEED | Fault.TILT)
+        if found:
+            self._raise(found)
+        return found
+
+    def heartbeat(self, t_s: float) -> None:
+        """The e-stop source is alive at ``t_s`` (and its button released)."""
+        self._heartbeat_t = t_s
+
+    def press_estop(self) -> None:
+        """The e-stop: damping now, latched; releasing it (:meth:`release_estop`) resumes nothing."""
+        self._estop_pressed = True
+        self._raise(Fault.ESTOP)
+
+    def release_estop(self) -> None:
+        """The e-stop button released: :meth:`clear_faults` and :meth:`arm` may then follow."""
+        self._estop_pressed = False
+
+    def controller_failed(self) -> None:
+        """The controller's tick raised or gave no command: damping, latched."""
+        self._raise(Fault.CONTROLLER)
+
+    def tick(self, t_s: float) -> Fault:
+        """The watchdogs at control tick ``t_s``: a state older than ``state_timeout_s`` or an e-stop
+        heartbeat older than ``heartbeat_timeout_s`` is a fault while not disarmed. Returns the
+        faults raised."""
+        c, found = self.config, Fault(0)
+        if self.mode is not Mode.DISARMED:
+            if self._state_t is None or t_s - self._state_t > c.state_timeout_s + 1e-9:
+                found |= Fault.STATE_STALE
+            if self._heartbeat_t is None or t_s - self._heartbeat_t > c.heartbeat_timeout_s + 1e-9:
+                found |= Fault.HEARTBEAT
+        if found:
+            self._raise(found)
+        return found
+
+    # --- arming -----------------------------------------------------------------------------------
+    def _unsafe_now(self, t_s: float) -> str:
+        """Why the robot may not be armed at ``t_s`` ("" if it may)."""
+        c, state = self.config, self._state
+        if self._estop_pressed:
+            return "the e-stop is pressed"
+        if self._heartbeat_t is None or t_s - self._heartbeat_t > c.heartbeat_timeout_s:
+            return "no e-stop heartbeat"
+        if state is None or t_s - self._state_t > c.state_timeout_s:
+            return "no fresh state"
+        found = self._state_faults(self._state_t, state, None)
+        if found:
+            return f"the state shows {found!r}"
+        if np.max(state.temp) > c.temp_warn_c:
+            return f"a motor is above {c.temp_warn_c} deg C"
+        if state.vbus < c.vbus_low_v:
+            return f"the battery is below {c.vbus_low_v} V"
+        return ""
+
+    def clear_faults(self, t_s: float) -> bool:
+        """The explicit re-arm's first step: clear the latched faults if their causes are gone at
+        ``t_s`` (the robot stays disarmed; :meth:`arm` ramps it back). Returns whether it cleared."""
+        self.refusal = self._unsafe_now(t_s)
+        if self.refusal:
+            return False
+        self.faults = Fault(0)
+        return True
+
+    def arm(self, t_s: float) -> bool:
+        """Start the ramp from the measured joints to the stand at ``t_s`` (then the controller's
+        commands pass). Refused with latched faults or when :meth:`clear_faults` would refuse."""
+        if self.mode is not Mode.DISARMED:
+            self.refusal = ""
+            return True
+        self.refusal = f"latched faults {self.faults!r}" if self.faults else self._unsafe_now(t_s)
+        if self.refusal:
+            return False
+        self.mode, self._ramp_start_t = Mode.RAMPING, t_s
+        self._ramp_from = np.asarray(self._state.q, dtype=float).copy()
+        return True
+
+    # --- the gate ---------------------------------------------------------------------------------
+    def command(self, t_s: float, desired: JointCommand | None) -> tuple[int, JointCommand]:
+        """The (mode, joint command) to send at ``t_s``: damping unless armed and fault-free; the
+        ramp to the stand while ramping; ``desired`` once validated while active (None there, no
+        command from the controller, is a controller fault). Every returned value is finite and
+        within the limits."""
+        self.tick(t_s)
+        if self.mode is Mode.RAMPING:
+            s = min(max((t_s - self._ramp_start_t) / self.config.ramp_s, 0.0), 1.0)
+            if s >= 1.0:
+                self.mode = Mode.ACTIVE
+            else:
+                self.counters["ramp"] += 1
+                return MODE_ACTIVE, self._ramp(s)
+        if self.mode is Mode.ACTIVE and desired is not None:
+            checked = self._checked(desired)
+            if checked is not None:
+                self.counters["active"] += 1
+                return MODE_ACTIVE, checked
+        elif self.mode is Mode.ACTIVE:
+            self.controller_failed()
+        self.counters["damping"] += 1
+        return MODE_DAMP, self._damping
+
+    def _ramp(self, s: float) -> JointCommand:
+        """The stand ramp's command at fraction ``s`` in [0, 1): a smooth (cubic) blend of the
+        measured angles at arming into the stand, with the stand gains."""
+        c = self.config
+        blend = s * s * (3.0 - 2.0 * s)
+        q = self._ramp_from + blend * (self.stand_q - self._ramp_from)
+        zeros = np.zeros(N_JOINTS)
+        return JointCommand(q, zeros, np.full(N_JOINTS, c.stand_kp), np.full(N_JOINTS, c.stand_kd), zeros)
+
+    def _checked(self, desired: JointCommand) -> JointCommand | None:
+        """``desired`` clipped into the limits, or None (and a latched COMMAND fault) when it is
+        not finite, has a gain outside [0, max] or a torque beyond twice ``tau_max``."""
+        c = self.config
+        try:
+            parts = [np.asarray(part, dtype=float) for part in desired]
+        except (TypeError, ValueError):
+            parts = []
+        if len(parts) != 5 or any(p.shape != (N_JOINTS,) or not np.isfinite(p).all() for p in parts):
+            self._raise(Fault.COMMAND)
+            return None
+        q, dq, kp, kd, tau = parts
+        if (kp < 0).any() or (kp > c.kp_max).any() or (kd < 0).any() or (kd > c.kd_max).any():
+            self._raise(Fault.COMMAND)
+            return None
+        if (np.abs(tau) > 2.0 * c.tau_max_nm).any():
+            self._raise(Fault.COMMAND)
+            return None
+        if (np.abs(tau) > c.tau_max_nm).any():
+            self.counters["clipped_torque"] += 1
+            tau = np.clip(tau, -c.tau_max_nm, c.tau_max_nm)
+        if ((q < self._q_min) | (q > self._q_max)).any():
+            self.counters["clamped_target"] += 1
+            q = np.clip(q, self._q_min, self._q_max)
+        return JointCommand(q, np.clip(dq, -c.dq_max_radps, c.dq_max_radps), kp, kd, tau)
