@@ -366,17 +366,17 @@ class SafetySupervisor:
     # --- the gate ---------------------------------------------------------------------------------
     def command(self, t_s: float, desired: JointCommand | None) -> tuple[int, JointCommand]:
         """The (mode, joint command) to send at ``t_s``: damping unless armed and fault-free; the
-        ramp to the stand while ramping; ``desired`` once validated while active (None there, no
+        ramp to the stand while ramping (its last tick the stand itself, after which the mode is
+        ACTIVE); ``desired`` once validated while active (None there, no
         command from the controller, is a controller fault). Every returned value is finite and
         within the limits."""
         self.tick(t_s)
-        if self.mode is Mode.RAMPING:
+        if self.mode is Mode.RAMPING:  # its last tick sends the stand itself, then the controller's
             s = min(max((t_s - self._ramp_start_t) / self.config.ramp_s, 0.0), 1.0)
             if s >= 1.0:
                 self.mode = Mode.ACTIVE
-            else:
-                self.counters["ramp"] += 1
-                return MODE_ACTIVE, self._ramp(s)
+            self.counters["ramp"] += 1
+            return MODE_ACTIVE, self._ramp(s)
         if self.mode is Mode.ACTIVE and desired is not None:
             checked = self._checked(desired)
             if checked is not None:
@@ -388,7 +388,7 @@ class SafetySupervisor:
         return MODE_DAMP, self._damping
 
     def _ramp(self, s: float) -> JointCommand:
-        """The stand ramp's command at fraction ``s`` in [0, 1): a smooth (cubic) blend of the
+        """The stand ramp's command at fraction ``s`` in [0, 1]: a smooth (cubic) blend of the
         measured angles at arming into the stand, with the stand gains."""
         c = self.config
         blend = s * s * (3.0 - 2.0 * s)

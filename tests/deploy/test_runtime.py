@@ -1,0 +1,109 @@
+"""deploy.runtime with deploy.sim_robot in lockstep: the stack trots behind the wire, and the
+faults of the state stream, the command stream and the controller give damping on the frames that
+are actually sent."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from deploy.protocol import MODE_ACTIVE, MODE_DAMP, MSG_CMD, MSG_STATE, Accept, FrameDecoder
+from deploy.runtime import ControllerRuntime
+from deploy.sim_robot import FAULT_WATCHDOG, FirmwareConfig, SimRobot
+from deploy.supervisor import Fault, Mode, SafetyConfig, SafetySupervisor
+from rfmpc.stack import LocomotionStack, RampSpec, preset
+
+SAFETY = SafetyConfig()
+T_B = 0.001  # one STATE frame and one control tick per 1 kHz physics step here
+
+
+class Loop:
+    """A SimRobot and a ControllerRuntime in lockstep, one tick per physics step; ``sent`` records
+    (t, mode) of every CMD frame the controller sent."""
+
+    def __init__(self, vx_mps: float = 0.5) -> None:
+        self.robot = SimRobot(FirmwareConfig(), seed=0)
+        self.state = self.robot.reset()
+        stand = FrameDecoder(MSG_STATE).decode(self.state).frame.q
+        stack = LocomotionStack.from_config(preset("walking_trot", reference=RampSpec(vx_mps=vx_mps)))
+        self.supervisor = SafetySupervisor(SAFETY, stand)
+        self.runtime = ControllerRuntime(stack, self.supervisor, session=77)
+        self.recorder = FrameDecoder(MSG_CMD)
+        self.sent: list[tuple[float, int]] = []
+        self.armed = False
+
+    def run(self, seconds: float, drop_state=lambda t: False, drop_command=lambda t: False) -> None:
+        for _ in range(round(seconds / T_B)):
+            t = self.robot.t_s
+            if not drop_state(t):
+                self.runtime.on_state(self.state, t)
+            self.supervisor.heartbeat(t)
+            if not self.armed:  # the operator arms as soon as the robot's state arrives
+                self.armed = self.supervisor.arm(t)
+            data = self.runtime.tick(t)
+            decoded = self.recorder.decode(data)
+            assert isinstance(decoded, Accept)
+            self.sent.append((t, decoded.frame.mode))
+            if not drop_command(t):
+                self.robot.receive(data)
+            self.state = self.robot.step()
+
+    def trace(self) -> np.ndarray:
+        return np.array(self.robot.trace)  # t, p (3), v (3)
+
+
+@pytest.fixture(scope="module")
+def trot() -> Loop:
+    loop = Loop()
+    loop.run(3.5)
+    return loop
+
+
+def test_the_stack_trots_behind_the_wire_after_its_ramp(trot):
+    trace = trot.trace()
+    late = trace[trace[:, 0] > 2.5]  # after the 1 s ramp to the stand and the 1 s velocity ramp
+    assert abs(late[:, 4].mean() - 0.5) <= 0.1 and trace[:, 3].min() > 0.15
+    assert not trot.supervisor.faults and trot.supervisor.mode is Mode.ACTIVE
+    assert trot.robot.decoder.counters["accepted"] == len(trot.sent) and trot.robot.damp_steps == 0
+    modes = [mode for _, mode in trot.sent]
+    # the robot's first state precedes the session (refused): damping, then armed on the second
+    assert modes[0] == MODE_DAMP and set(modes[1:]) == {MODE_ACTIVE}
+    assert trot.runtime.decoder.counters["session"] == 1
+    assert trot.runtime.counters["stack_steps"] >= 2400
+
+
+def test_a_dropped_state_stream_gives_damping_within_the_timeout_and_a_control_tick():
+    loop = Loop()
+    gap = (1.6, 1.65)  # 50 ms without STATE frames, while trotting
+    loop.run(1.7, drop_state=lambda t: gap[0] <= t < gap[1])
+    last_good = max(t for t, _ in loop.sent if t < gap[0])
+    first_damp = min(t for t, mode in loop.sent if mode == MODE_DAMP and t >= gap[0])
+    assert first_damp - last_good <= SAFETY.state_timeout_s + T_B + 1e-9
+    assert all(mode == MODE_DAMP for t, mode in loop.sent if t >= first_damp)  # latched, also after the gap
+    assert loop.supervisor.faults & Fault.STATE_STALE
+
+
+def test_a_dropped_command_stream_trips_the_firmware_watchdog_and_the_controller_latches_it():
+    loop = Loop()
+    gap = (1.6, 1.65)
+    loop.run(1.7, drop_command=lambda t: gap[0] <= t < gap[1])
+    assert loop.robot.damp_steps > 0 and loop.supervisor.faults & Fault.ROBOT
+    damped = loop.robot.damp_steps * T_B
+    assert damped >= gap[1] - gap[0] - FirmwareConfig().watchdog_s - 2 * T_B  # damping from W_cmd on
+    assert all(
+        mode == MODE_DAMP for t, mode in loop.sent if t >= gap[1]
+    )  # the stream came back: still damping
+    assert not loop.robot.fault_bits & FAULT_WATCHDOG  # the controller's DAMP frames acknowledged it
+
+
+def test_an_exception_in_the_stack_gives_damping_and_the_loop_goes_on():
+    loop = Loop()
+    loop.run(1.2)
+
+    def broken(measurement):
+        raise RuntimeError("injected")
+
+    loop.runtime.stack.step = broken
+    loop.run(0.1)
+    assert loop.supervisor.faults & Fault.CONTROLLER and loop.runtime.counters["controller_errors"] == 1
+    assert all(mode == MODE_DAMP for _, mode in loop.sent[-99:])
