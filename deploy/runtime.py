@@ -26,6 +26,7 @@ from collections import Counter
 import numpy as np
 
 from deploy.protocol import (
+    MODE_DAMP,
     MSG_STATE,
     Accept,
     CommandFrame,
@@ -114,8 +115,9 @@ class ControllerRuntime:
         )
         try:
             return encode_command(frame)
-        except ProtocolError:  # cannot happen behind the gate; damping if it ever does
+        except ProtocolError:  # the gate let something through: damping, built without it
             self.counters["encode_errors"] += 1
             self.supervisor.controller_failed()
-            mode, command = self.supervisor.command(t_s, None)
-            return encode_command(CommandFrame(frame.header, mode, *command, ack_state_seq=ack))
+            damping = JointCommand.damping(self.supervisor.config.kd_safe)
+            self.last_command = (MODE_DAMP, damping)
+            return encode_command(CommandFrame(frame.header, MODE_DAMP, *damping, ack_state_seq=ack))

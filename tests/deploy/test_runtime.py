@@ -11,7 +11,7 @@ from deploy.protocol import MODE_ACTIVE, MODE_DAMP, MSG_CMD, MSG_STATE, Accept, 
 from deploy.runtime import ControllerRuntime
 from deploy.sim_robot import FAULT_WATCHDOG, FirmwareConfig, SimRobot
 from deploy.supervisor import Fault, Mode, SafetyConfig, SafetySupervisor
-from rfmpc.stack import LocomotionStack, RampSpec, preset
+from rfmpc.stack import JointCommand, LocomotionStack, RampSpec, preset
 
 SAFETY = SafetyConfig()
 T_B = 0.001  # one STATE frame and one control tick per 1 kHz physics step here
@@ -107,3 +107,17 @@ def test_an_exception_in_the_stack_gives_damping_and_the_loop_goes_on():
     loop.run(0.1)
     assert loop.supervisor.faults & Fault.CONTROLLER and loop.runtime.counters["controller_errors"] == 1
     assert all(mode == MODE_DAMP for _, mode in loop.sent[-99:])
+
+
+def test_a_command_the_encoder_refuses_is_replaced_by_damping_not_raised():
+    stack = LocomotionStack.from_config(preset("walking_trot"))
+    supervisor = SafetySupervisor(SAFETY, np.tile([0.0, 0.9, -1.6], 4))
+    runtime = ControllerRuntime(stack, supervisor, session=5)
+    real = supervisor.command
+    nan = np.full(12, np.nan)
+    supervisor.command = lambda t, desired: (MODE_ACTIVE, JointCommand(nan, nan, nan, nan, nan))  # broken
+    data = runtime.tick(0.0)
+    supervisor.command = real
+    frame = FrameDecoder(MSG_CMD).decode(data).frame
+    assert frame.mode == MODE_DAMP and runtime.counters["encode_errors"] == 1
+    assert supervisor.faults & Fault.CONTROLLER
