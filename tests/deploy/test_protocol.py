@@ -300,3 +300,14 @@ def test_fuzz_the_encoder_refuses_or_round_trips_to_float32(changes, mode):
 
 def test_damping_mode_constant_is_the_wire_value():
     assert MODE_DAMP == 1 and encode_command(command(mode=MODE_DAMP))[28] == 1
+
+
+def test_the_volume_fuzzer_runs_its_targets_and_finds_no_violation(capsys):
+    from deploy.fuzz import main
+
+    assert main(["--cases", "200", "--seed", "3"]) == 0
+    table = capsys.readouterr().out
+    for target in ("random bytes", "bit flips", "edited CMD", "edited STATE", "encoder"):
+        assert target in table
+    with pytest.raises(SystemExit):
+        main(["--cases", "0"])
