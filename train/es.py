@@ -5,7 +5,7 @@ CMA-ES on the speed-sweep benchmark's own measures.
 
     python -m train es --out DIR [--knots 0.2 0.5 0.8 1.1 1.4 1.6] [--generations 6]
         [--population 8] [--sigma 0.4] [--seed 0] [--workers K] [--seconds 10]
-        [--resume DIR/checkpoint.pkl]
+        [--resume DIR/checkpoint.pkl] [--init TABLE.json]
 
 **The policy** (:class:`GaitTable`). An action of :class:`policies.actions.GaitPresetSwingAction`
 (19 entries: the gait preset, gait timing, footholds, body offsets and the swing apex height) that
@@ -27,7 +27,9 @@ needs its motors) scored by
 :func:`episode_cost`: a fall costs 10 to 20 (the earlier, the more), a surviving episode its cost of
 transport plus :data:`VELOCITY_PENALTY` per m/s of mean velocity error beyond
 :data:`VELOCITY_TOLERANCE_MPS`. The search starts at the zero action (the pure RF-MPC baseline) and
-the final table is each CMA-ES's mean. Episode e of a run resets with seed ``seed * 1000 + e``
+the final table is each CMA-ES's mean. ``--init TABLE.json`` starts each knot's search at the
+values of an earlier table instead (the same knots; entries it lacks start at 0), with no preset
+probe. Episode e of a run resets with seed ``seed * 1000 + e``
 (``train.benchmark.episode_seed``), disjoint from the held-out benchmark seed 10000 for any
 ``--seed`` below 10000.
 
@@ -134,6 +136,7 @@ class ESConfig:
         seed: seeds the optimisers and the episodes' resets.
         workers: episodes run in parallel over this many processes.
         seconds: length of each episode [s].
+        init: a ``table.json`` whose values start the search (None: the cheapest pure preset).
     """
 
     out_dir: str = "runs/es"
@@ -145,6 +148,7 @@ class ESConfig:
     workers: int = 2
     seconds: float = 10.0
     resume: str | None = field(default=None, compare=False)
+    init: str | None = None
 
     def __post_init__(self) -> None:
         knots = np.asarray(self.knots_mps, dtype=float)
@@ -225,26 +229,55 @@ def _jobs(config: ESConfig, first_episode: int, candidates: list[list[np.ndarray
     return jobs
 
 
+def initial_means(path: str, knots_mps) -> list[np.ndarray]:
+    """The :data:`TUNED_ENTRIES` of a saved ``table.json`` at each knot (entries it lacks: 0).
+
+    Raises:
+        ValueError: the file is not a gait table, or its knots are not ``knots_mps``.
+    """
+    try:
+        saved = json.loads(Path(path).read_text())
+        knots, values = list(map(float, saved["knots_mps"])), np.asarray(saved["values"], dtype=float)
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ValueError(f"--init {path}: not a gait table ({error})") from None
+    if knots != [float(k) for k in knots_mps] or values.ndim != 2 or len(values) != len(knots):
+        raise ValueError(f"--init {path}: its knots {knots} are not the run's {list(knots_mps)}")
+    wide = np.zeros((len(knots), ACTION.size))
+    wide[:, : min(values.shape[1], ACTION.size)] = values[:, : ACTION.size]
+    return [np.clip(row[list(TUNED_ENTRIES)], -1.0, 1.0) for row in wide]
+
+
 def _new_state(config: ESConfig) -> dict:
-    """Evaluate the pure presets at every knot and start each knot's CMA-ES at its cheapest."""
+    """Start each knot's CMA-ES: at ``config.init``'s values, or at the cheapest pure preset there
+    (one episode of each)."""
     from cmaes import CMA
 
     from train.benchmark import run_all
 
-    starts = [np.array([entry] + [0.0] * (len(TUNED_ENTRIES) - 1)) for entry in PRESET_ENTRIES.values()]
-    results = run_all(_jobs(config, 0, [starts] * len(config.knots_mps)), config.workers)
+    start, results = [], []
+    if config.init is not None:
+        means = initial_means(config.init, config.knots_mps)
+        start = [{"knot_mps": vx, "init": config.init} for vx in config.knots_mps]
+    else:
+        starts = [np.array([entry] + [0.0] * (len(TUNED_ENTRIES) - 1)) for entry in PRESET_ENTRIES.values()]
+        results = run_all(_jobs(config, 0, [starts] * len(config.knots_mps)), config.workers)
+        means = []
+        for k, vx in enumerate(config.knots_mps):
+            costs = [
+                episode_cost(r, config.seconds) for r in results[k * len(starts) : (k + 1) * len(starts)]
+            ]
+            best = int(np.argmin(costs))
+            start.append({"knot_mps": vx, "preset": list(PRESET_ENTRIES)[best],
+                          "costs": dict(zip(PRESET_ENTRIES, costs))})  # fmt: skip
+            means.append(starts[best])
     bounds = np.tile([-1.0, 1.0], (len(TUNED_ENTRIES), 1))
-    optimisers, start = [], []
-    for k, vx in enumerate(config.knots_mps):
-        costs = [episode_cost(r, config.seconds) for r in results[k * len(starts) : (k + 1) * len(starts)]]
-        best = int(np.argmin(costs))
-        start.append({"knot_mps": vx, "preset": list(PRESET_ENTRIES)[best],
-                      "costs": dict(zip(PRESET_ENTRIES, costs))})  # fmt: skip
+    optimisers = []
+    for k, mean in enumerate(means):
         seed = int(np.random.SeedSequence([config.seed, k]).generate_state(1)[0])
         optimisers.append(
             CMA(
-                mean=starts[best], sigma=config.sigma, bounds=bounds, seed=seed,
-                population_size=config.population, cov=np.diag(np.square(STEP_SCALES)),
+                mean=mean, sigma=config.sigma, bounds=bounds, seed=seed, population_size=config.population,
+                cov=np.diag(np.square(STEP_SCALES)),
             )
         )  # fmt: skip
     return {
@@ -417,6 +450,7 @@ def build_parser(prog: str = "python -m train.es") -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int_at_least(1), default=defaults.workers)
     p.add_argument("--seconds", type=finite_float, default=defaults.seconds)
     p.add_argument("--resume", help="a checkpoint.pkl of an earlier run with the same settings")
+    p.add_argument("--init", help="a table.json (same knots) whose values start the search")
     return p
 
 
@@ -434,10 +468,12 @@ def main(argv: list[str] | None = None, prog: str = "python -m train.es") -> int
         config = ESConfig(
             out_dir=args.out, knots_mps=tuple(args.knots), generations=args.generations,
             population=args.population, sigma=args.sigma, seed=args.seed, workers=args.workers,
-            seconds=args.seconds, resume=args.resume,
+            seconds=args.seconds, resume=args.resume, init=args.init,
         )  # fmt: skip
         if config.resume is not None:
             _load_state(config)  # refused before anything runs
+        elif config.init is not None:
+            initial_means(config.init, config.knots_mps)
     except (ValueError, OSError, pickle.UnpicklingError, KeyError, EOFError) as error:
         parser.error(f"{type(error).__name__}: {error}" if not isinstance(error, ValueError) else str(error))
     table = train(config)

@@ -17,6 +17,7 @@ from train.es import (
     TUNED_ENTRIES,
     GaitTable,
     episode_cost,
+    initial_means,
     main,
     table_from_means,
     table_model,
@@ -106,3 +107,20 @@ def test_careless_input_exits_with_status_2_and_one_line(argv, tmp_path, capsys)
     assert error.value.code == 2
     err = capsys.readouterr().err.strip()
     assert err and "\n" not in err and "Traceback" not in err
+
+
+def test_init_starts_the_search_at_a_saved_table_and_refuses_other_knots(tmp_path, capsys):
+    init = tmp_path / "table.json"
+    values = np.zeros((1, 18))
+    values[0, 15] = 0.4  # an 18-entry table: the swing entry starts at 0
+    init.write_text(json.dumps({"knots_mps": [0.4], "values": values.tolist()}))
+    means = initial_means(str(init), (0.4,))
+    assert means[0][list(TUNED_ENTRIES).index(15)] == pytest.approx(0.4) and means[0][-1] == 0.0
+    out = tmp_path / "run"
+    argv = ["--out", str(out), "--knots", "0.4", "--population", "4", "--seconds", "0.3", "--workers", "1"]
+    assert main([*argv, "--generations", "1", "--init", str(init)]) == 0
+    saved = json.loads((out / "table.json").read_text())
+    assert saved["episodes"] == 4 and saved["start"][0]["init"] == str(init)  # no preset probe
+    with pytest.raises(SystemExit) as error:
+        main([*argv[:2], "--knots", "0.5", "--init", str(init)])
+    assert error.value.code == 2 and "knots" in capsys.readouterr().err
