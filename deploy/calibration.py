@@ -2,7 +2,8 @@
 poses, the inertia from a bifilar pendulum.
 
 * :func:`friction_torque` (eqs. 53-54): tau_friction = c1 sat(w) + c2 tau_motor sat(w), with sat a
-  linear ramp of slope 1 / w_thr between -w_thr and w_thr (a relaxed sign).
+  linear ramp of slope 1 / w_thr between -w_thr and w_thr (a relaxed sign); :class:`FrictionModel`
+  holds one calibration of it (the runtime adds it to the feed-forward torques).
 * :func:`com_from_hanging` (eq. 55): the robot hangs still from a string at several known attachment
   points; at rest the string's line passes through the attachment point and the CoM, along the
   specific force the IMU reads (straight up, in {B}). The CoM is the point nearest to all these
@@ -16,6 +17,7 @@ poses, the inertia from a bifilar pendulum.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -44,6 +46,46 @@ def friction_torque(
         raise CalibrationError(f"omega_threshold_radps must be > 0, got {omega_threshold_radps!r}")
     sat = np.clip(np.asarray(omega_radps, dtype=float) / omega_threshold_radps, -1.0, 1.0)
     return c1 * sat + c2 * np.asarray(tau_motor_nm, dtype=float) * sat
+
+
+@dataclass(frozen=True)
+class FrictionModel:
+    """One calibration of eqs. 53-54 for all joints.
+
+    Attributes:
+        c1_nm: Coulomb friction [N m], >= 0.
+        c2: load-dependent friction [-], in [0, 1).
+        omega_threshold_radps: w_thr of eq. 54 [rad/s], > 0.
+    """
+
+    c1_nm: float
+    c2: float
+    omega_threshold_radps: float
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise CalibrationError(f"FrictionModel.{f.name} must be a finite number, got {value!r}")
+        if self.c1_nm < 0.0 or not 0.0 <= self.c2 < 1.0 or self.omega_threshold_radps <= 0.0:
+            raise CalibrationError(
+                f"FrictionModel needs c1_nm >= 0, 0 <= c2 < 1 and omega_threshold_radps > 0, got {self}"
+            )
+
+    @classmethod
+    def from_mapping(cls, mapping) -> FrictionModel:
+        """From a loaded JSON table with exactly the three fields."""
+        names = {f.name for f in fields(cls)}
+        if not isinstance(mapping, dict) or set(mapping) != names:
+            raise CalibrationError(
+                f"a friction calibration has exactly the keys {sorted(names)}, got {mapping!r}"
+            )
+        return cls(**mapping)
+
+    def torque(self, omega_radps, tau_motor_nm) -> np.ndarray:
+        """(12,) compensation torques [N m] at the joint rates ``omega_radps`` for the commanded
+        torques ``tau_motor_nm`` (:func:`friction_torque`)."""
+        return friction_torque(omega_radps, tau_motor_nm, self.c1_nm, self.c2, self.omega_threshold_radps)
 
 
 def com_from_hanging(attachments_body_m, specific_forces_body) -> tuple[np.ndarray, np.ndarray]:

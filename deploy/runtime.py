@@ -39,6 +39,9 @@ from deploy.protocol import (
 from deploy.supervisor import Mode, SafetySupervisor
 from rfmpc.stack import JointCommand, LocomotionStack, Measurement
 
+MAX_CATCH_UP = 4
+"""The most states one tick steps the stack through (older ones are dropped)."""
+
 
 class ControllerRuntime:
     """One controller session (see the module docstring).
@@ -47,23 +50,37 @@ class ControllerRuntime:
         stack: the robot stack (built from its config; reset here).
         supervisor: the safety supervisor.
         session: this controller's session id (u32); the robot's STATE frames must echo it.
+        friction: friction compensation added to the stack's feed-forward torques
+            (:class:`deploy.calibration.FrictionModel`, eqs. 53-54, on the measured joint rates);
+            None: none.
 
     Attributes:
         decoder: the STATE decoder, with its counters.
         counters: ``ticks``, ``stack_steps``, ``controller_errors``, ``encode_errors``.
         last_command: the (mode, :class:`rfmpc.stack.JointCommand`) of the latest tick.
+        stage_ns: the latest tick's compute time per stage [ns]: ``stack`` (0 when it did not
+            step), ``gate`` (the supervisor) and ``encode``.
+        stepped: whether the latest tick stepped the stack.
+        mpc_solved: whether that step solved a new MPC.
     """
 
-    def __init__(self, stack: LocomotionStack, supervisor: SafetySupervisor, session: int) -> None:
+    def __init__(
+        self, stack: LocomotionStack, supervisor: SafetySupervisor, session: int, friction=None
+    ) -> None:
         self.stack, self.supervisor, self.session = stack, supervisor, session
+        self.friction = friction
+        self.stage_ns = {"stack": 0, "gate": 0, "encode": 0}
+        self.stepped = self.mpc_solved = False
+        self._last_mpc = None
         self.decoder = FrameDecoder(MSG_STATE, session=session)
         self.counters: Counter[str] = Counter()
         self.last_command: tuple[int, JointCommand] | None = None
         self._state: StateFrame | None = None
         self._state_t = -np.inf
-        self._stepped_t = -np.inf
+        self._unstepped: list[StateFrame] = []  # accepted since the last stack step, oldest first
         self._last_desired: JointCommand | None = None
         self._started = False
+        self._tick0, self._t0 = 0, 0.0
         self._seq = 0
 
     def on_state(self, data, t_s: float) -> Accept | object:
@@ -71,42 +88,63 @@ class ControllerRuntime:
         result = self.decoder.decode(data)
         if isinstance(result, Accept):
             self._state, self._state_t = result.frame, t_s
+            self._unstepped = [*self._unstepped[-(MAX_CATCH_UP - 1) :], result.frame]
             self.supervisor.observe(t_s, result.frame)
         return result
 
-    def _measurement(self) -> Measurement:
-        s = self._state
-        return Measurement(float(self._state_t), s.q, s.dq, s.quat_wxyz, s.gyro, s.acc, s.tau_est)
+    def _measurement(self, s: StateFrame) -> Measurement:
+        """A state for the stack, timed by the robot's tick counter (its sample time, not its
+        arrival, which the network and the loop's wake-ups jitter), from the controller's clock at
+        the first state the stack saw."""
+        if not self._started:
+            self._tick0, self._t0 = s.robot_tick, float(self._state_t)
+        t = self._t0 + ((s.robot_tick - self._tick0) % (1 << 32)) * self.supervisor.config.robot_tick_s
+        return Measurement(t, s.q, s.dq, s.quat_wxyz, s.gyro, s.acc, s.tau_est)
 
     def _desired(self, t_s: float) -> JointCommand | None:
         """The stack's command on the newest state, or the last one while no newer state came
-        (None: not active)."""
+        (None: not active). States that arrived together each get a stack step, oldest first, so
+        that the estimator sees every sample."""
         sup = self.supervisor
         if sup.mode is not Mode.ACTIVE:  # active after the tick's watchdogs: the state is fresh
-            self._started = False
+            self._started, self._unstepped = False, []
             return None
-        if self._state_t <= self._stepped_t:  # no new state since the last step: hold its command
+        if not self._unstepped:  # no new state since the last step: hold its command
             return self._last_desired
+        states, self._unstepped = self._unstepped if self._started else self._unstepped[-1:], []
         try:
-            m = self._measurement()
-            if not self._started:
-                self.stack.reset(m)
-                self._started = True
-            command = self.stack.step(m)
+            for state in states:
+                m = self._measurement(state)
+                if not self._started:
+                    self.stack.reset(m)
+                    self._started = True
+                command = self.stack.step(m)
+                self.counters["stack_steps"] += 1
+            if self.friction is not None:
+                command = command._replace(tau_ff=command.tau_ff + self.friction.torque(m.dq, command.tau_ff))
         except Exception:  # the controller's fault: damping, latched, and the loop goes on
             self.counters["controller_errors"] += 1
             sup.controller_failed()
             return None
-        self._stepped_t, self._last_desired = self._state_t, command
-        self.counters["stack_steps"] += 1
+        self._last_desired = command
         return command
 
     def tick(self, t_s: float) -> bytes:
         """The CMD datagram to send at ``t_s`` (see the module docstring)."""
         self.counters["ticks"] += 1
+        steps = self.counters["stack_steps"]
+        t0 = time.perf_counter_ns()
         self.supervisor.tick(t_s)
         desired = self._desired(t_s)
+        t1 = time.perf_counter_ns()
         mode, command = self.supervisor.command(t_s, desired)
+        t2 = time.perf_counter_ns()
+        self.stepped = self.counters["stack_steps"] > steps
+        if self.stepped:
+            latest = self.stack.last_command
+            mpc = None if latest is None else latest.mpc
+            self.mpc_solved, self._last_mpc = mpc is not self._last_mpc, mpc
+        self.stage_ns["stack"], self.stage_ns["gate"] = (t1 - t0) if self.stepped else 0, t2 - t1
         self.last_command = (mode, command)
         self._seq = (self._seq + 1) % (1 << 32)
         ack = 0 if self.decoder.last_seq is None else self.decoder.last_seq
@@ -114,7 +152,9 @@ class ControllerRuntime:
             Header(self.session, self._seq, time.monotonic_ns()), mode, *command, ack_state_seq=ack
         )
         try:
-            return encode_command(frame)
+            data = encode_command(frame)
+            self.stage_ns["encode"] = time.perf_counter_ns() - t2
+            return data
         except ProtocolError:  # the gate let something through: damping, built without it
             self.counters["encode_errors"] += 1
             self.supervisor.controller_failed()

@@ -12,7 +12,9 @@ driver it:
   the STATE frames carry :data:`FAULT_WATCHDOG` in ``fault_bits`` and ACTIVE commands are ignored
   until a DAMP or OFF command (the controller's acknowledgement) arrives;
 * reports the state with a noisy, biased IMU (:mod:`envs.imu`) and encoders quantised to their
-  resolution, and keeps a ground-truth trace and frame counters.
+  resolution, and keeps a ground-truth trace and frame counters;
+* can be given robot faults (:class:`deploy.faults.RobotFaults`: a frozen IMU, an encoder jump,
+  an over-temperature, a low battery) that change what it reports from a time on.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from deploy.faults import FaultSpec, RobotFaults
 from deploy.protocol import (
     MODE_ACTIVE,
     MODE_DAMP,
@@ -69,16 +72,26 @@ class SimRobot:
         firmware: the drivers' settings.
         seed: the IMU's noise and biases.
         backend: the simulated robot (default: Panther on flat ground, 1 kHz).
+        faults: robot faults (:data:`deploy.faults.ROBOT_KINDS`) on the reported state, their
+            windows in simulated time.
 
     Attributes:
         decoder: the CMD decoder, with its counters.
         damp_steps: physics steps run under DAMP because of the watchdog.
         fault_bits: what the STATE frames report (:data:`FAULT_WATCHDOG`).
-        trace: per step (t [s], CoM position (3,) and velocity (3,) in {S}) of the ground truth.
+        trace: per step (t [s], CoM position (3,) and velocity (3,) in {S}, and the body z axis's
+            vertical component) of the ground truth.
     """
 
-    def __init__(self, firmware: FirmwareConfig | None = None, seed: int = 0, backend=None) -> None:
+    def __init__(
+        self,
+        firmware: FirmwareConfig | None = None,
+        seed: int = 0,
+        backend=None,
+        faults: tuple[FaultSpec, ...] = (),
+    ) -> None:
         self.firmware = FirmwareConfig() if firmware is None else firmware
+        self.faults = RobotFaults(faults)
         self.backend = PyBulletBackend(PANTHER) if backend is None else backend
         self.decoder = FrameDecoder(MSG_CMD)
         self._rng = np.random.default_rng(seed)
@@ -99,7 +112,7 @@ class SimRobot:
         self._command, self._command_t, self.damp_steps, self.trace = None, -np.inf, 0, []
         self.fault_bits = 0
         self._applied = np.zeros(N_JOINTS)
-        return self._state_frame()
+        return self.state_frame()
 
     @property
     def t_s(self) -> float:
@@ -128,28 +141,34 @@ class SimRobot:
             return JointCommand.damping(self.firmware.kd_safe)
         return JointCommand(zeros, zeros, zeros, zeros, zeros)
 
-    def step(self, external_force_world: np.ndarray | None = None) -> bytes:
+    def step(self, external_force_world: np.ndarray | None = None, report: bool = True) -> bytes | None:
         """One physics step on the command held; the STATE frame after it (its ``tau_est`` the
-        torques the drivers applied in the step)."""
+        torques the drivers applied in the step), or None with ``report=False`` (a step between
+        two reports, when the robot reports at a lower rate than it steps)."""
         command, before = self._joint_command(), self.backend.state
         limit = ActuatorParams().max_torque_Nm
-        self._applied = np.clip(np.nan_to_num(command.torques(before.q, before.dq), nan=0.0), -limit, limit)
+        torques = command.torques(before.q, before.dq)
+        torques[~np.isfinite(torques)] = 0.0
+        self._applied = np.clip(torques, -limit, limit)
         self._measurement = self.backend.step(command, external_force_world)
         truth = self.backend.truth
-        self.trace.append((self.t_s, *truth.p_com_world, *truth.v_com_world))
-        return self._state_frame()
+        self.trace.append((self.t_s, *truth.p_com_world, *truth.v_com_world, truth.R_world_from_body[2, 2]))
+        return self.state_frame() if report else None
 
-    def _state_frame(self) -> bytes:
+    def state_frame(self) -> bytes:
+        """The STATE frame of the current state (a new sequence number each call)."""
         m, fw = self._measurement, self.firmware
         quantum = fw.encoder_resolution_rad
-        q = np.round(m.q / quantum) * quantum
+        imu = (m.imu_quaternion_wxyz, m.imu_gyro_body, m.imu_specific_force_body)
+        temp = np.full(N_JOINTS, fw.temperature_c)
+        q, temp, imu, vbus = self.faults.apply(
+            self.t_s, np.round(m.q / quantum) * quantum, temp, imu, fw.vbus_v
+        )
         self._seq = (self._seq + 1) % (1 << 32)
         session = 0 if self.decoder.session is None else self.decoder.session
         ack = 0 if self.decoder.last_seq is None else self.decoder.last_seq
-        temp = np.full(N_JOINTS, fw.temperature_c)
         frame = StateFrame(
-            Header(session, self._seq, time.monotonic_ns()), q, m.dq, self._applied, temp,
-            m.imu_quaternion_wxyz, m.imu_gyro_body, m.imu_specific_force_body, fw.vbus_v, 1.0,
+            Header(session, self._seq, time.monotonic_ns()), q, m.dq, self._applied, temp, *imu, vbus, 1.0,
             robot_tick=round(self.t_s / self.backend.physics_dt_s) % (1 << 32), fault_bits=self.fault_bits,
             ack_cmd_seq=ack,
         )  # fmt: skip

@@ -82,6 +82,9 @@ class SafetyConfig:
     Attributes:
         control_period_s: the controller's tick T_c [s].
         bridge_period_s: the robot's state period T_b [s].
+        robot_tick_s: the period of the robot's tick counter (``robot_tick``) [s]: the encoder-jump
+            and frozen-IMU checks time successive states by it, not by their arrival, which a
+            network or a busy computer bunches.
         state_timeout_s: W_state, the oldest state the controller may act on [s] (3 T_b).
         heartbeat_timeout_s: the e-stop source's heartbeat timeout [s].
         ramp_s: the ramp to the stand after arming [s], >= 1.
@@ -108,6 +111,7 @@ class SafetyConfig:
 
     control_period_s: float = 0.004
     bridge_period_s: float = 0.002
+    robot_tick_s: float = 0.001
     state_timeout_s: float = 0.006
     heartbeat_timeout_s: float = 0.2
     ramp_s: float = 1.0
@@ -221,7 +225,7 @@ class SafetySupervisor:
         self.refusal = ""
         self._state: StateFrame | None = None
         self._state_t: float | None = None
-        self._imu_since: float | None = None
+        self._imu_frozen_s = 0.0  # how long the IMU has repeated its sample while joints move [s]
         self._heartbeat_t: float | None = None
         self._estop_pressed = False
         self._ramp_start_t = 0.0
@@ -255,17 +259,17 @@ class SafetySupervisor:
         if not ((q >= self._q_min - c.q_margin_rad) & (q <= self._q_max + c.q_margin_rad)).all():
             found |= Fault.JOINT_RANGE
         if previous is not None:
-            dt = max(t_s - self._state_t, 0.0)
+            dt = ((state.robot_tick - previous.robot_tick) % (1 << 32)) * c.robot_tick_s
             if (np.abs(q - previous.q) > c.dq_max_radps * dt + c.jump_margin_rad).any():
                 found |= Fault.ENCODER_JUMP
             same_imu = np.array_equal(imu, np.concatenate([previous.quat_wxyz, previous.gyro, previous.acc]))
             moving = np.abs(dq).max() > c.imu_freeze_motion_radps
             if same_imu and moving:
-                self._imu_since = self._state_t if self._imu_since is None else self._imu_since
-                if t_s - self._imu_since >= c.imu_freeze_s - 1e-9:
+                self._imu_frozen_s += dt
+                if self._imu_frozen_s >= c.imu_freeze_s - 1e-9:
                     found |= Fault.IMU_FROZEN
             else:
-                self._imu_since = None
+                self._imu_frozen_s = 0.0
         if not np.isfinite(state.temp).all() or np.max(state.temp) > c.temp_crit_c:
             found |= Fault.OVER_TEMPERATURE
         if not math.isfinite(state.vbus) or state.vbus < c.vbus_crit_v:

@@ -30,6 +30,11 @@ def state(**changes) -> StateFrame:
     return StateFrame(Header(1, 1), **values)
 
 
+def observe(sup: SafetySupervisor, t: float, frame: StateFrame):
+    """``sup.observe`` of ``frame`` sampled at ``t`` on the robot's clock."""
+    return sup.observe(t, replace(frame, robot_tick=round(t / CONFIG.robot_tick_s) % 2**32))
+
+
 def wanted(tau: float = 1.0, **changes) -> JointCommand:
     values = {"q_des": STAND.copy(), "dq_des": np.zeros(12), "kp": np.full(12, 5.0), "kd": np.full(12, 0.3),
               "tau_ff": np.full(12, tau)}  # fmt: skip
@@ -49,13 +54,13 @@ def armed(t0: float = 0.0) -> tuple[SafetySupervisor, float]:
     """A supervisor armed at ``t0`` and through its ramp, with states and heartbeats every tick."""
     sup = SafetySupervisor(CONFIG, STAND)
     sup.heartbeat(t0)
-    sup.observe(t0, state())
+    observe(sup, t0, state())
     assert sup.arm(t0), sup.refusal
     t = t0
     while sup.mode is not Mode.ACTIVE:
         t += T_C
         sup.heartbeat(t)
-        sup.observe(t, state())
+        observe(sup, t, state())
         sup.command(t, wanted())
     return sup, t
 
@@ -63,7 +68,7 @@ def armed(t0: float = 0.0) -> tuple[SafetySupervisor, float]:
 def test_damping_by_default_and_a_command_passes_only_after_arming_and_the_ramp():
     sup = SafetySupervisor(CONFIG, STAND)
     sup.heartbeat(0.0)
-    sup.observe(0.0, state(q=STAND + 0.2))
+    observe(sup, 0.0, state(q=STAND + 0.2))
     for k in range(5):
         assert is_damping(sup.command(k * T_C, wanted()))  # never armed: the controller does not pass
     assert sup.arm(0.0) and sup.mode is Mode.RAMPING
@@ -71,7 +76,7 @@ def test_damping_by_default_and_a_command_passes_only_after_arming_and_the_ramp(
     while sup.mode is Mode.RAMPING:
         t += T_C
         sup.heartbeat(t)
-        sup.observe(t, state(q=STAND + 0.2))
+        observe(sup, t, state(q=STAND + 0.2))
         mode, cmd = sup.command(t, wanted(tau=2.0))
         if sup.mode is Mode.RAMPING:
             assert mode == MODE_ACTIVE and not cmd.tau_ff.any() and (cmd.kp == CONFIG.stand_kp).all()
@@ -106,12 +111,12 @@ def test_each_state_fault_gives_damping_in_the_same_tick_and_latches(fault, bad_
     sup, t = armed()
     t += T_C
     sup.heartbeat(t)
-    assert fault & sup.observe(t, bad_state)
+    assert fault & observe(sup, t, bad_state)
     assert is_damping(sup.command(t, wanted())) and sup.mode is Mode.DISARMED
     for _ in range(3):  # the state is good again: still damping, still latched
         t += T_C
         sup.heartbeat(t)
-        sup.observe(t, state())
+        observe(sup, t, state())
         assert is_damping(sup.command(t, wanted())) and fault & sup.faults
     assert not sup.arm(t) and "latched" in sup.refusal
     assert sup.clear_faults(t) and sup.arm(t) and sup.mode is Mode.RAMPING  # explicit re-arm: ramp first
@@ -124,12 +129,12 @@ def test_a_frozen_imu_while_the_joints_move_is_a_fault_but_one_at_rest_is_not():
     for _ in range(6):  # 24 ms of the same IMU sample at rest: fine
         t += T_C
         sup.heartbeat(t)
-        assert not sup.observe(t, state())
+        assert not observe(sup, t, state())
     frozen_at = None
     for k in range(6):
         t += T_C
         sup.heartbeat(t)
-        if sup.observe(t, replace(moving, q=STAND + 0.008 * (k + 1))) & Fault.IMU_FROZEN:
+        if observe(sup, t, replace(moving, q=STAND + 0.008 * (k + 1))) & Fault.IMU_FROZEN:
             frozen_at = k
             break
     assert frozen_at is not None and (frozen_at + 1) * T_C >= CONFIG.imu_freeze_s - 1e-9
@@ -157,7 +162,7 @@ def test_the_estop_latches_and_its_release_alone_resumes_nothing_and_a_silent_he
     for _ in range(3):
         t += T_C
         sup.heartbeat(t)
-        sup.observe(t, state())
+        observe(sup, t, state())
         assert is_damping(sup.command(t, wanted()))
     sup.press_estop()
     assert not sup.clear_faults(t) and "e-stop" in sup.refusal
@@ -165,7 +170,7 @@ def test_the_estop_latches_and_its_release_alone_resumes_nothing_and_a_silent_he
     assert sup.clear_faults(t) and sup.arm(t)
     sup, t = armed()
     for k in range(1, 200):  # states keep coming, the heartbeat does not
-        sup.observe(t + k * T_C, state())
+        observe(sup, t + k * T_C, state())
         sent = sup.command(t + k * T_C, wanted())
         if is_damping(sent):
             assert k * T_C > CONFIG.heartbeat_timeout_s - T_C and sup.faults & Fault.HEARTBEAT
@@ -197,10 +202,10 @@ def test_arming_is_refused_on_an_unsafe_start():
     ):
         sup = SafetySupervisor(CONFIG, STAND)
         sup.heartbeat(0.0)
-        sup.observe(0.0, bad)
+        observe(sup, 0.0, bad)
         assert not sup.arm(0.0) and reason in sup.refusal and sup.mode is Mode.DISARMED
     sup = SafetySupervisor(CONFIG, STAND)
-    sup.observe(0.0, state())
+    observe(sup, 0.0, state())
     assert not sup.arm(0.0) and "heartbeat" in sup.refusal
     sup.heartbeat(1.0)
     assert not sup.arm(1.0) and "fresh state" in sup.refusal
@@ -237,7 +242,7 @@ def test_fuzz_after_any_fault_only_damping_until_an_explicit_rearm_and_the_ramp(
     for event, dt in events:  # a tick, or half a second (so that ramps end)
         t += dt
         if event != "no_state":  # every other event comes with a state (a bad one: a flat battery)
-            sup.observe(t, state(vbus=18.0) if event == "bad_state" else state())
+            observe(sup, t, state(vbus=18.0) if event == "bad_state" else state())
             sup.heartbeat(t)
         if event == "estop":
             sup.press_estop()
