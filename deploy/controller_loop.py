@@ -12,8 +12,9 @@
 4. the runtime's tick makes the CMD frame, which is sent (and logged).
 
 In ``lockstep`` the loop does not follow the wall clock: each tick waits for the next STATE frame
-(up to ``lockstep_timeout_s``) and the controller's clock advances one period per tick, so a run
-against a lockstep robot is repeatable.
+(up to ``lockstep_timeout_s``; once the robot has answered, a wait that long ends the run) and
+the controller's clock advances one period per tick, so a run against a lockstep robot is
+repeatable.
 """
 
 from __future__ import annotations
@@ -98,7 +99,8 @@ def run_controller(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: 
         if should_stop():
             break
         if settings.lockstep:
-            endpoint.wait(settings.lockstep_timeout_s)
+            if not endpoint.wait(settings.lockstep_timeout_s) and runtime.decoder.counters["accepted"]:
+                break  # the lockstep robot stopped
             woke = time.monotonic_ns()
             t = k * settings.period_s
         else:

@@ -83,7 +83,7 @@ def serve(robot: SimRobot, endpoint: UdpEndpoint, settings: ServerSettings,
         if should_stop():
             break
         if settings.lockstep:
-            if step % settings.state_every == 0:
+            if step and step % settings.state_every == 0:  # the first steps answer the first CMD
                 endpoint.wait(settings.lockstep_timeout_s)
         else:
             timer.wait()

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from deploy.faults import parse_fault
 from deploy.protocol import MODE_ACTIVE, MODE_DAMP, MSG_CMD, MSG_STATE, Accept, FrameDecoder
 from deploy.runtime import ControllerRuntime
 from deploy.sim_robot import FAULT_WATCHDOG, FirmwareConfig, SimRobot
@@ -21,8 +22,8 @@ class Loop:
     """A SimRobot and a ControllerRuntime in lockstep, one tick per physics step; ``sent`` records
     (t, mode) of every CMD frame the controller sent."""
 
-    def __init__(self, vx_mps: float = 0.5) -> None:
-        self.robot = SimRobot(FirmwareConfig(), seed=0)
+    def __init__(self, vx_mps: float = 0.5, faults: tuple = ()) -> None:
+        self.robot = SimRobot(FirmwareConfig(), seed=0, faults=faults)
         self.state = self.robot.reset()
         stand = FrameDecoder(MSG_STATE).decode(self.state).frame.q
         stack = LocomotionStack.from_config(preset("walking_trot", reference=RampSpec(vx_mps=vx_mps)))
@@ -121,3 +122,21 @@ def test_a_command_the_encoder_refuses_is_replaced_by_damping_not_raised():
     frame = FrameDecoder(MSG_CMD).decode(data).frame
     assert frame.mode == MODE_DAMP and runtime.counters["encode_errors"] == 1
     assert supervisor.faults & Fault.CONTROLLER
+
+
+@pytest.mark.parametrize(
+    ("fault", "expected"),
+    [("imu_freeze", Fault.IMU_FROZEN), ("encoder_jump,joint=4,rad=0.3", Fault.ENCODER_JUMP),
+     ("over_temperature,c=95", Fault.OVER_TEMPERATURE), ("low_battery,v=19", Fault.BATTERY)],
+)  # fmt: skip
+def test_a_robot_fault_while_trotting_latches_its_fault_and_damping_follows(fault, expected):
+    """B1, B3, B6, B8: the robot reports a frozen IMU, an encoder jump, an over-temperature, a low
+    battery from 1.5 s on; the frames sent damp from within the freeze time (B1) or the same
+    tick (the others), and keep damping."""
+    loop = Loop(faults=(parse_fault(f"{fault},at=1.5"),))
+    loop.run(1.6)
+    assert loop.supervisor.faults & expected
+    first_damp = min(t for t, mode in loop.sent if mode == MODE_DAMP and t >= 1.5)
+    assert first_damp - 1.5 <= (SAFETY.imu_freeze_s + 2 * T_B if expected is Fault.IMU_FROZEN else 2 * T_B)
+    assert {mode for t, mode in loop.sent if t >= first_damp} == {MODE_DAMP}
+    assert {mode for t, mode in loop.sent if 1.05 < t < 1.5} == {MODE_ACTIVE}

@@ -1,0 +1,69 @@
+"""``python -m deploy``: sim-robot and run as two processes over loopback UDP in lockstep, the
+flight log and its plots, and clear refusals of bad arguments."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from deploy.cli import main
+from deploy.log import read_log
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_sim_robot_and_run_trot_in_lockstep_as_two_processes_and_the_log_plots(tmp_path):
+    robot, ctrl = free_port(), free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "deploy", "sim-robot", "--bind", f"127.0.0.1:{robot}", "--controller",
+         f"127.0.0.1:{ctrl}", "--lockstep", "--seconds", "3.2", "--fault", "drop,p=0.01,dir=cmd",
+         "--out", str(tmp_path / "robot")],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, "-m", "deploy", "run", "--robot", f"udp://127.0.0.1:{robot}",
+         "--bind", f"127.0.0.1:{ctrl}", "--task", "trot", "--seconds", "4", "--arm", "--lockstep",
+         "--session", "9", "--log", str(tmp_path / "ctrl")],
+        capture_output=True, text=True, timeout=240,
+    )  # fmt: skip
+    server.wait(timeout=60)
+    assert run.returncode == 0, run.stderr
+    metrics = json.loads((tmp_path / "robot" / "metrics.json").read_text())
+    report = json.loads((tmp_path / "ctrl" / "report.json").read_text())
+    assert metrics["survived"] and report["armed_at_s"] is not None
+    # the robot's decoder counted as lost exactly the CMD frames its link dropped
+    assert metrics["frames"]["lost"] == metrics["injected"]["drop:cmd"] > 0
+    log = read_log(tmp_path / "ctrl" / "flight.mcap")
+    assert len(log["/cmd"]) == report["ticks"] and len(log["/state"]) == report["state_frames"]["accepted"]
+    assert {m["mode"] for _, m in log["/supervisor"]} >= {"DISARMED", "RAMPING", "ACTIVE"}
+    assert log["/mpc"] and len(log["/estimate"]) == report["runtime"]["stack_steps"]
+    assert main(["plot", str(tmp_path / "ctrl" / "flight.mcap"), "--out", str(tmp_path / "plots")]) == 0
+    assert {p.name for p in (tmp_path / "plots").iterdir()} == {
+        "joints.png",
+        "estimate.png",
+        "mpc_forces.png",
+        "modes.png",
+    }
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [(["run", "--robot", "nowhere"], "HOST:PORT"),
+     (["run", "--robot", "h:1", "--task", "jump"], "invalid choice"),
+     (["run", "--robot", "h:1", "--seconds", "-1"], "> 0"),
+     (["run", "--robot", "h:1", "--policy", "p.onnx"], "baseline"),
+     (["sim-robot", "--bind", "h:1", "--controller", "h:2", "--out", "o", "--fault", "melt"], "unknown"),
+     (["sim-robot", "--bind", "h:1", "--controller", "h:2", "--out", "o", "--state-hz", "300"], "divide")],
+)  # fmt: skip
+def test_bad_arguments_are_refused_with_a_clear_message(argv, words, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2 and words in capsys.readouterr().err
