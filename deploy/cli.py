@@ -60,7 +60,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="where to receive STATE frames, HOST:PORT (default: any port)")  # fmt: skip
     run.add_argument("--task", choices=TASKS, default="stand")
     run.add_argument("--speed", type=float, default=0.5, help="forward speed of trot and bound [m/s]")
-    run.add_argument("--policy", default="baseline", help="baseline (the task's pure RF-MPC)")
+    run.add_argument("--policy", default="baseline", help="baseline (the task's pure RF-MPC) or PATH.onnx")
+    run.add_argument("--decision-s", type=_positive, default=0.04, help="the policy's decision period [s]")
     run.add_argument("--seconds", type=_positive, default=10.0)
     run.add_argument("--arm", action="store_true", help="arm after the first states check out")
     run.add_argument("--rate-hz", type=_positive, default=500.0, help="CMD rate and stack servo rate [Hz]")
@@ -177,10 +178,17 @@ def _run(args, parser) -> int:
     from rfmpc.stack import LocomotionStack
     from rfmpc.warmup import standing_measurement
 
+    policy = None
     if args.policy != "baseline":
-        parser.error(
-            "--policy: only 'baseline' (the task's pure RF-MPC) runs behind the wire in this version"
-        )
+        from deploy.policy import OnnxPolicy, PolicyDriver, PolicyError
+
+        try:
+            onnx = OnnxPolicy(args.policy)
+        except PolicyError as error:
+            parser.error(f"--policy: {error}")
+        if onnx.task not in (None, args.task):
+            parser.error(f"--policy was trained on the task {onnx.task!r}, not {args.task!r}")
+        policy = PolicyDriver(onnx, (args.speed, 0.0, 0.0), args.decision_s)
     try:
         safety = (
             SafetyConfig.from_mapping(_load_json(args.safety, parser, "--safety"))
@@ -203,7 +211,7 @@ def _run(args, parser) -> int:
             standing_measurement(0.0)
         )
     supervisor = SafetySupervisor(safety, standing_measurement(0.0).q)
-    runtime = ControllerRuntime(stack, supervisor, session, friction=friction)
+    runtime = ControllerRuntime(stack, supervisor, session, friction=friction, policy=policy)
     settings = ControllerLoopSettings(period_s=1.0 / args.rate_hz, seconds=args.seconds, arm=args.arm,
                                       lockstep=args.lockstep)  # fmt: skip
     log = None
@@ -229,6 +237,7 @@ def _run(args, parser) -> int:
         "period_error": summary(report.period_error_ns, period_ns), "compute": summary(report.compute_ns),
         "stages": {name: summary(values) for name, values in report.stage_ns.items()},
         "log_dropped": 0 if log is None else log.dropped,
+        "policy": None if policy is None else policy.counters,
     }  # fmt: skip
     _write(args.log, "report.json", result)
     keys = ("ticks", "armed_at_s", "arm_refusal", "mode", "faults")

@@ -53,6 +53,8 @@ class ControllerRuntime:
         friction: friction compensation added to the stack's feed-forward torques
             (:class:`deploy.calibration.FrictionModel`, eqs. 53-54, on the measured joint rates);
             None: none.
+        policy: a :class:`deploy.policy.PolicyDriver` that sets the stack's inputs at its decision
+            rate (reset with the stack); None: the task's pure RF-MPC.
 
     Attributes:
         decoder: the STATE decoder, with its counters.
@@ -65,10 +67,10 @@ class ControllerRuntime:
     """
 
     def __init__(
-        self, stack: LocomotionStack, supervisor: SafetySupervisor, session: int, friction=None
+        self, stack: LocomotionStack, supervisor: SafetySupervisor, session: int, friction=None, policy=None
     ) -> None:
         self.stack, self.supervisor, self.session = stack, supervisor, session
-        self.friction = friction
+        self.friction, self.policy = friction, policy
         self.stage_ns = {"stack": 0, "gate": 0, "encode": 0}
         self.stepped = self.mpc_solved = False
         self._last_mpc = None
@@ -118,6 +120,10 @@ class ControllerRuntime:
                 if not self._started:
                     self.stack.reset(m)
                     self._started = True
+                    if self.policy is not None:
+                        self.policy.reset()
+                if self.policy is not None:
+                    self.policy.before_step(self.stack, m)
                 command = self.stack.step(m)
                 self.counters["stack_steps"] += 1
             if self.friction is not None:

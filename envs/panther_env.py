@@ -55,6 +55,7 @@ from envs.tasks import TASKS
 from envs.tasks.base import check_command
 from envs.tasks.locomotion import GAIT_REFERENCES, VelocityTask
 from policies.actions import ActionParameterization, action_parameterization
+from policies.observation import observation, observation_bounds
 from rfmpc.errors import ActionError, ConfigError
 from rfmpc.fall import has_fallen
 from rfmpc.locomotion import LocomotionCommand
@@ -70,20 +71,6 @@ BACKENDS = ("pybullet", "srb")
 STATE_SOURCES = tuple(s.value for s in StateSource)
 CONTACT_DETECTIONS = tuple(c.value for c in ContactDetection)
 RESET_OPTIONS = ("command", "push", "friction")
-_STATE_BOUNDS = np.concatenate(
-    [
-        np.full(9, 1.0),  # rotation matrix entries
-        np.full(3, 50.0),  # body angular velocity [rad/s]
-        np.full(3, 10.0),  # body-frame CoM velocity [m/s]
-        [2.0],  # CoM height [m] (lower bound -2 as well: symmetric box)
-        np.full(12, np.pi),  # joint angles [rad]
-        np.full(12, 200.0),  # joint rates [rad/s]
-        np.full(8, 1.0),  # gait phase sin, cos
-        np.full(3, 5.0),  # command
-    ]
-)
-"""Observation bounds before the last action: entries are clipped to these (physical limits well
-beyond normal motion)."""
 
 
 @dataclass(frozen=True)
@@ -260,7 +247,7 @@ class PantherEnv(gymnasium.Env):
             )
         self.reward_weights.update({name: float(w) for name, w in (reward_weights or {}).items()})
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.action.size,), dtype=np.float32)
-        self._bounds = np.concatenate([_STATE_BOUNDS, np.ones(self.action.size)]).astype(np.float32)
+        self._bounds = observation_bounds(self.action.size)
         self.observation_space = spaces.Box(-self._bounds, self._bounds, dtype=np.float32)
         self.timing_in_info = bool(timing_in_info)
         self.stack = LocomotionStack.from_config(self.stack_config)
@@ -484,16 +471,11 @@ class PantherEnv(gymnasium.Env):
 
     # --- observation -------------------------------------------------------------------------------
     def _observation(self) -> np.ndarray:
-        body, m = self.controller_body, self._measurement
-        phase = 2.0 * np.pi * self.stack.gait.phase(self._t)
-        parts = (
-            body.R_world_from_body.reshape(-1), body.omega_body, body.R_world_from_body.T @ body.v_com_world,
-            body.p_com_world[2:3], m.q, m.dq, np.sin(phase), np.cos(phase), self.command, self._last_action,
-        )  # fmt: skip
-        observation = np.concatenate(parts).astype(np.float32)
-        np.clip(observation, -self._bounds, self._bounds, out=observation)  # +-inf to the bounds
-        observation[np.isnan(observation)] = 0.0
-        return observation
+        m = self._measurement
+        phase = self.stack.gait.phase(self._t)
+        return observation(
+            self.controller_body, m.q, m.dq, phase, self.command, self._last_action, self._bounds
+        )
 
     # --- rendering --------------------------------------------------------------------------------
     def _gui(self) -> bool:

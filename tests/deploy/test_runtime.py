@@ -22,13 +22,13 @@ class Loop:
     """A SimRobot and a ControllerRuntime in lockstep, one tick per physics step; ``sent`` records
     (t, mode) of every CMD frame the controller sent."""
 
-    def __init__(self, vx_mps: float = 0.5, faults: tuple = ()) -> None:
+    def __init__(self, vx_mps: float = 0.5, faults: tuple = (), policy=None) -> None:
         self.robot = SimRobot(FirmwareConfig(), seed=0, faults=faults)
         self.state = self.robot.reset()
         stand = FrameDecoder(MSG_STATE).decode(self.state).frame.q
         stack = LocomotionStack.from_config(preset("walking_trot", reference=RampSpec(vx_mps=vx_mps)))
         self.supervisor = SafetySupervisor(SAFETY, stand)
-        self.runtime = ControllerRuntime(stack, self.supervisor, session=77)
+        self.runtime = ControllerRuntime(stack, self.supervisor, session=77, policy=policy)
         self.recorder = FrameDecoder(MSG_CMD)
         self.sent: list[tuple[float, int]] = []
         self.armed = False
