@@ -4,4 +4,5 @@ import sys
 
 from deploy.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # a spawned child (the flight log) imports this module too
+    sys.exit(main())

@@ -219,7 +219,6 @@ def _run(args, parser) -> int:
         from deploy.log import FlightLog
 
         log = FlightLog(args.log / "flight.mcap")
-        sys.setswitchinterval(1e-4)  # the log's thread yields the interpreter within 0.1 ms
     stop = _EstopOnSignal(supervisor, round(0.1 * args.rate_hz))
     realtime = apply_realtime(args.fifo, args.cpu, args.mlockall, args.gc_freeze)
     with UdpEndpoint(args.bind, args.robot) as endpoint:

@@ -238,11 +238,11 @@ def _float_fields(frame, names: tuple[str, ...], shapes: tuple[tuple[int, ...], 
     return arrays
 
 
-def _float32_checked(values: np.ndarray, names: tuple[str, ...]) -> list[float]:
-    """``values`` as a list, once all are finite within float32 (NaN fails the comparison)."""
-    if not (np.abs(values) <= FLOAT32_MAX).all():
-        raise ProtocolError(f"{', '.join(names)} must be finite float32 values, got {values.tolist()}")
-    return values.tolist()
+def _float32_checked(values: list[float], names: tuple[str, ...]) -> list[float]:
+    """``values``, once all are finite within float32 (NaN fails the comparison)."""
+    if not all(-FLOAT32_MAX <= v <= FLOAT32_MAX for v in values):
+        raise ProtocolError(f"{', '.join(names)} must be finite float32 values, got {values}")
+    return values
 
 
 def _header_bytes(header: Header, msg_type: int) -> bytes:
@@ -264,8 +264,8 @@ def encode_command(frame: CommandFrame) -> bytes:
     """
     if isinstance(frame.mode, bool) or frame.mode not in MODES:
         raise ProtocolError(f"mode must be one of {MODES}, got {frame.mode!r}")
-    joints = np.stack(_float_fields(frame, _CMD_JOINT_FIELDS, ((N_JOINTS,),) * 5), axis=1).ravel()
-    floats = _float32_checked(joints, _CMD_JOINT_FIELDS)
+    columns = [a.tolist() for a in _float_fields(frame, _CMD_JOINT_FIELDS, ((N_JOINTS,),) * 5)]
+    floats = _float32_checked([v for joint in zip(*columns) for v in joint], _CMD_JOINT_FIELDS)
     payload = CMD_PAYLOAD.pack(_u(frame.ack_state_seq, 32, "ack_state_seq"), int(frame.mode), *floats)
     return _sealed(_header_bytes(frame.header, MSG_CMD) + payload)
 
@@ -276,9 +276,9 @@ def encode_state(frame: StateFrame) -> bytes:
     Raises:
         ProtocolError: a field that would not decode (see the module docstring).
     """
-    joints = _float_fields(frame, _STATE_JOINT_FIELDS, ((N_JOINTS,),) * 4)
-    rest = _float_fields(frame, _STATE_OTHER_FIELDS, ((4,), (3,), (3,), (), ()))
-    values = np.concatenate([np.stack(joints, axis=1).ravel(), *rest[:3], rest[3:]])
+    columns = [a.tolist() for a in _float_fields(frame, _STATE_JOINT_FIELDS, ((N_JOINTS,),) * 4)]
+    rest = [a.ravel().tolist() for a in _float_fields(frame, _STATE_OTHER_FIELDS, ((4,), (3,), (3,), (), ()))]
+    values = [v for joint in zip(*columns) for v in joint] + [v for part in rest for v in part]
     floats = _float32_checked(values, _STATE_JOINT_FIELDS + _STATE_OTHER_FIELDS)
     payload = STATE_PAYLOAD.pack(
         _u(frame.ack_cmd_seq, 32, "ack_cmd_seq"), _u(frame.fault_bits, 32, "fault_bits"), *floats,

@@ -226,6 +226,12 @@ class SafetySupervisor:
         self._state: StateFrame | None = None
         self._state_t: float | None = None
         self._imu_frozen_s = 0.0  # how long the IMU has repeated its sample while joints move [s]
+        self._gate_low = np.array([[0.0], [0.0], [-2.0 * config.tau_max_nm]])  # kp, kd, tau_ff
+        self._gate_high = np.array([[config.kp_max], [config.kd_max], [2.0 * config.tau_max_nm]])
+        self._q_low = [lo - config.q_margin_rad for lo in config.q_min_rad]
+        self._q_high = [hi + config.q_margin_rad for hi in config.q_max_rad]
+        self._previous_q: list[float] = []
+        self._previous_imu: list[float] = []
         self._heartbeat_t: float | None = None
         self._estop_pressed = False
         self._ramp_start_t = 0.0
@@ -241,42 +247,51 @@ class SafetySupervisor:
             self.mode = Mode.DISARMED
 
     def _state_faults(self, t_s: float, state: StateFrame, previous: StateFrame | None) -> Fault:
-        """The faults ``state`` shows on its own and against the previous state (at ``self._state_t``)."""
+        """The faults ``state`` shows on its own and against the previous state (at ``self._state_t``).
+
+        On Python floats: this runs on every received frame, and numpy's per-call cost on 12-element
+        arrays would be most of it. A sum is not finite exactly when an entry is not (or when
+        finite entries overflow, which only values far beyond every limit do)."""
         c, found = self.config, Fault(0)
         if state.fault_bits:
             found |= Fault.ROBOT
-        quat = np.asarray(state.quat_wxyz, dtype=float)
-        imu = np.concatenate([quat, state.gyro, state.acc])
-        norm = float(np.linalg.norm(quat)) if np.isfinite(quat).all() else math.nan
+        quat, gyro, acc = (
+            np.asarray(a, dtype=float).tolist() for a in (state.quat_wxyz, state.gyro, state.acc)
+        )
+        imu = quat + gyro + acc
+        w, x, y, z = quat
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
         if not (
-            np.isfinite(imu).all() and abs(norm - 1.0) <= c.quat_norm_tolerance
-            and np.abs(state.gyro).max() <= c.gyro_max_radps and np.abs(state.acc).max() <= c.acc_max_mps2
+            math.isfinite(sum(imu)) and abs(norm - 1.0) <= c.quat_norm_tolerance
+            and max(map(abs, gyro)) <= c.gyro_max_radps and max(map(abs, acc)) <= c.acc_max_mps2
         ):  # fmt: skip
             found |= Fault.IMU_INVALID
-        q, dq = np.asarray(state.q, dtype=float), np.asarray(state.dq, dtype=float)
-        if not (np.isfinite(q).all() and np.isfinite(dq).all()) or np.abs(dq).max() > c.dq_max_radps:
+        q, dq = np.asarray(state.q, dtype=float).tolist(), np.asarray(state.dq, dtype=float).tolist()
+        if not math.isfinite(sum(q) + sum(dq)) or max(map(abs, dq)) > c.dq_max_radps:
             found |= Fault.JOINT_SPEED
-        if not ((q >= self._q_min - c.q_margin_rad) & (q <= self._q_max + c.q_margin_rad)).all():
+        if not all(lo <= a <= hi for a, lo, hi in zip(q, self._q_low, self._q_high, strict=True)):
             found |= Fault.JOINT_RANGE
         if previous is not None:
             dt = ((state.robot_tick - previous.robot_tick) % (1 << 32)) * c.robot_tick_s
-            if (np.abs(q - previous.q) > c.dq_max_radps * dt + c.jump_margin_rad).any():
+            step = c.dq_max_radps * dt + c.jump_margin_rad
+            if not all(abs(a - b) <= step for a, b in zip(q, self._previous_q, strict=True)):
                 found |= Fault.ENCODER_JUMP
-            same_imu = np.array_equal(imu, np.concatenate([previous.quat_wxyz, previous.gyro, previous.acc]))
-            moving = np.abs(dq).max() > c.imu_freeze_motion_radps
-            if same_imu and moving:
+            if imu == self._previous_imu and max(map(abs, dq)) > c.imu_freeze_motion_radps:
                 self._imu_frozen_s += dt
                 if self._imu_frozen_s >= c.imu_freeze_s - 1e-9:
                     found |= Fault.IMU_FROZEN
             else:
                 self._imu_frozen_s = 0.0
-        if not np.isfinite(state.temp).all() or np.max(state.temp) > c.temp_crit_c:
+        self._previous_q, self._previous_imu = q, imu
+        temp = np.asarray(state.temp, dtype=float).tolist()
+        if not math.isfinite(sum(temp)) or max(temp) > c.temp_crit_c:
             found |= Fault.OVER_TEMPERATURE
         if not math.isfinite(state.vbus) or state.vbus < c.vbus_crit_v:
             found |= Fault.BATTERY
         if not Fault.IMU_INVALID & found:
-            _, x, y, _ = quat / norm
-            cos_tilt = 1.0 - 2.0 * (x * x + y * y)  # R[2, 2]: the body z axis against the vertical
+            cos_tilt = 1.0 - 2.0 * (x * x + y * y) / (
+                norm * norm
+            )  # R[2, 2]: the body z axis against the vertical
             if cos_tilt < math.cos(c.tilt_max_rad):
                 found |= Fault.TILT
         return found
@@ -405,23 +420,21 @@ class SafetySupervisor:
         not finite, has a gain outside [0, max] or a torque beyond twice ``tau_max``."""
         c = self.config
         try:
-            parts = [np.asarray(part, dtype=float) for part in desired]
+            a = np.array(desired, dtype=float)  # (5, 12): q, dq, kp, kd, tau_ff (a fresh copy)
         except (TypeError, ValueError):
-            parts = []
-        if len(parts) != 5 or any(p.shape != (N_JOINTS,) or not np.isfinite(p).all() for p in parts):
+            a = None
+        if a is None or a.shape != (5, N_JOINTS) or not np.isfinite(a).all():
             self._raise(Fault.COMMAND)
             return None
-        q, dq, kp, kd, tau = parts
-        if (kp < 0).any() or (kp > c.kp_max).any() or (kd < 0).any() or (kd > c.kd_max).any():
+        if ((a[2:] < self._gate_low) | (a[2:] > self._gate_high)).any():  # gains, then |tau| > 2 tau_max
             self._raise(Fault.COMMAND)
             return None
-        if (np.abs(tau) > 2.0 * c.tau_max_nm).any():
-            self._raise(Fault.COMMAND)
-            return None
-        if (np.abs(tau) > c.tau_max_nm).any():
+        q, dq, kp, kd, tau = a
+        if np.abs(tau).max() > c.tau_max_nm:
             self.counters["clipped_torque"] += 1
-            tau = np.clip(tau, -c.tau_max_nm, c.tau_max_nm)
+            np.clip(tau, -c.tau_max_nm, c.tau_max_nm, out=tau)
         if ((q < self._q_min) | (q > self._q_max)).any():
             self.counters["clamped_target"] += 1
-            q = np.clip(q, self._q_min, self._q_max)
-        return JointCommand(q, np.clip(dq, -c.dq_max_radps, c.dq_max_radps), kp, kd, tau)
+            np.clip(q, self._q_min, self._q_max, out=q)
+        np.clip(dq, -c.dq_max_radps, c.dq_max_radps, out=dq)
+        return JointCommand(q, dq, kp, kd, tau)
