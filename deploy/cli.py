@@ -6,7 +6,8 @@ flight-log plots and the loop benchmark.
   out, then a ramp to the stand and the task. Ctrl-C presses the e-stop: damping for 0.1 s, then
   exit. Writes ``report.json`` (and ``flight.mcap``) under ``--log``.
 * ``sim-robot``: Panther in PyBullet behind the wire (:mod:`deploy.robot_server`); ``--fault``
-  adds robot faults and link faults on its socket. Writes ``metrics.json`` and ``trace.npz``.
+  adds robot faults and link faults on its socket. Writes ``metrics.json``, ``trace.npz`` (the
+  ground truth) and ``commands.npz`` (simulated time and mode of each CMD frame accepted).
 * ``inject``: a UDP proxy between the two that applies link faults (:mod:`deploy.proxy`).
 * ``plot``: the usual plots of a flight log. ``bench-loop``: the loop's timing histogram.
 """
@@ -93,6 +94,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--vx", type=float, default=0.5, help="the commanded speed, for the velocity error [m/s]"
     )
+    sim.add_argument("--watchdog-ms", type=_positive, default=12.0, help="the drivers' command watchdog [ms]")
     sim.add_argument("--wait", type=_positive, default=30.0, help="longest wait for the controller [s]")
     sim.add_argument("--out", type=Path, required=True)
 
@@ -224,7 +226,8 @@ def _run(args, parser) -> int:
     with UdpEndpoint(args.bind, args.robot) as endpoint:
         print(f"controller session {session:#010x} on {endpoint.address[0]}:{endpoint.address[1]}, "
               f"robot {args.robot[0]}:{args.robot[1]}", flush=True)  # fmt: skip
-        report = run_controller(runtime, endpoint, settings, log=log, should_stop=stop)
+        report = run_controller(runtime, endpoint, settings, log=log, should_stop=stop,
+                                announce=lambda line: print(line, flush=True))  # fmt: skip
     if log is not None:
         log.close()
     period_ns = round(1e9 / args.rate_hz)
@@ -278,7 +281,11 @@ def _sim_robot(args, parser) -> int:
     link = [f for f in args.fault if f.kind in LINK_KINDS]
     settings = ServerSettings(seconds=args.seconds, state_every=round(every), lockstep=args.lockstep,
                               wait_s=args.wait, vx_mps=args.vx)  # fmt: skip
-    robot = SimRobot(seed=args.seed, faults=tuple(args.fault))
+    from deploy.sim_robot import FirmwareConfig
+
+    robot = SimRobot(
+        FirmwareConfig(watchdog_s=1e-3 * args.watchdog_ms), seed=args.seed, faults=tuple(args.fault)
+    )
     stop = _StopOnSignal()
     try:
         robot.reset()
@@ -292,6 +299,8 @@ def _sim_robot(args, parser) -> int:
             result["injected"] = dict(injector.counters)
         _write(args.out, "metrics.json", result)
         np.savez_compressed(args.out / "trace.npz", trace=np.array(robot.trace).reshape(-1, 8))
+        commands = np.array(record.commands, dtype=float).reshape(-1, 2)
+        np.savez_compressed(args.out / "commands.npz", t=commands[:, 0], mode=commands[:, 1].astype(np.uint8))
     finally:
         robot.close()
     print(json.dumps({k: result[k] for k in ("survived", "mean_vel_error_mps", "damp_frames", "seconds")}))

@@ -5,7 +5,8 @@
 
 1. every datagram that arrived is checked and shown to the supervisor (its receive time the
    controller's monotonic clock);
-2. the operator's heartbeat (this process, while it runs) is renewed;
+2. a period longer than the supervisor's ``loop_stall_s`` is reported to it (a paused or starved
+   controller: its plan is stale), and the operator's heartbeat (this process, while it runs) is renewed;
 3. with ``arm``, once ``startup_states`` states in a row were accepted with no fault, the
    supervisor is asked to arm (and ramps to the stand for its ``ramp_s``); a refusal is retried
    until ``arm_timeout_s`` and then reported;
@@ -79,7 +80,7 @@ class ControllerLoopReport:
 
 
 def run_controller(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: ControllerLoopSettings,
-                   log=None, should_stop=lambda: False) -> ControllerLoopReport:  # fmt: skip
+                   log=None, should_stop=lambda: False, announce=None) -> ControllerLoopReport:  # fmt: skip
     """Run the loop of the module docstring until ``settings.seconds`` pass or ``should_stop()``.
 
     Args:
@@ -88,12 +89,13 @@ def run_controller(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: 
         settings: the loop's timing.
         log: a :class:`deploy.log.FlightLog`, or None.
         should_stop: polled every tick (e.g. set by a signal handler).
+        announce: called with a line for the operator when the supervisor arms or refuses to.
     """
     report, sup = ControllerLoopReport(), runtime.supervisor
     timer = PeriodicTimer(settings.period_s)
     n_ticks = round(settings.seconds / settings.period_s)
     t_start = time.monotonic_ns()
-    good_states, mode_seen = 0, None
+    good_states, mode_seen, previous_woke = 0, None, t_start
     last_mpc = None
     for k in range(n_ticks):
         if should_stop():
@@ -110,6 +112,9 @@ def run_controller(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: 
                 timer.wait()
             woke = time.monotonic_ns()
             t = (woke - t_start) * 1e-9
+            if k:
+                sup.loop_period((woke - previous_woke) * 1e-9)
+            previous_woke = woke
         for data in endpoint.receive_all():
             result = runtime.on_state(data, t)
             good_states = good_states + 1 if isinstance(result, Accept) and not sup.faults else 0
@@ -119,6 +124,10 @@ def run_controller(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: 
         sup.heartbeat(t)
         if settings.arm and report.armed_at_s is None and report.arm_refusal is None:
             _try_arm(runtime, settings, good_states, t, report)
+            if announce is not None and report.armed_at_s is not None:
+                announce(f"armed at {t:.3f} s: ramping to the stand for {sup.config.ramp_s:g} s")
+            elif announce is not None and report.arm_refusal is not None:
+                announce(f"not armed: {report.arm_refusal}")
         data = runtime.tick(t)
         computed = time.monotonic_ns()
         endpoint.send(data)

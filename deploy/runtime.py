@@ -41,6 +41,8 @@ from rfmpc.stack import JointCommand, LocomotionStack, Measurement
 
 MAX_CATCH_UP = 4
 """The most states one tick steps the stack through (older ones are dropped)."""
+ROUND_TRIPS_KEPT = 4096
+"""CMD send times kept for the round-trip check, and round trips kept in ``round_trips_s``."""
 
 
 class ControllerRuntime:
@@ -62,6 +64,8 @@ class ControllerRuntime:
         last_command: the (mode, :class:`rfmpc.stack.JointCommand`) of the latest tick.
         stage_ns: the latest tick's compute time per stage [ns]: ``stack`` (0 when it did not
             step), ``gate`` (the supervisor) and ``encode``.
+        round_trips_s: the latest round trips [s]: from a CMD frame's tick to the arrival of the
+            first STATE frame that acknowledges it (each checked by the supervisor).
         stepped: whether the latest tick stepped the stack.
         mpc_solved: whether that step solved a new MPC.
     """
@@ -73,6 +77,8 @@ class ControllerRuntime:
         self.friction, self.policy = friction, policy
         self.stage_ns = {"stack": 0, "gate": 0, "encode": 0}
         self.stepped = self.mpc_solved = False
+        self._sent_at: dict[int, float] = {}  # CMD seq -> when its tick ran [s]
+        self.round_trips_s: list[float] = []
         self._last_mpc = None
         self.decoder = FrameDecoder(MSG_STATE, session=session)
         self.counters: Counter[str] = Counter()
@@ -92,6 +98,11 @@ class ControllerRuntime:
             self._state, self._state_t = result.frame, t_s
             self._unstepped = [*self._unstepped[-(MAX_CATCH_UP - 1) :], result.frame]
             self.supervisor.observe(t_s, result.frame)
+            sent = self._sent_at.pop(result.frame.ack_cmd_seq, None)  # the first acknowledgement only
+            if sent is not None:
+                self.round_trips_s.append(t_s - sent)
+                del self.round_trips_s[:-ROUND_TRIPS_KEPT]
+                self.supervisor.round_trip(t_s - sent)
         return result
 
     def _measurement(self, s: StateFrame) -> Measurement:
@@ -153,6 +164,8 @@ class ControllerRuntime:
         self.stage_ns["stack"], self.stage_ns["gate"] = (t1 - t0) if self.stepped else 0, t2 - t1
         self.last_command = (mode, command)
         self._seq = (self._seq + 1) % (1 << 32)
+        self._sent_at[self._seq] = t_s
+        self._sent_at.pop((self._seq - ROUND_TRIPS_KEPT) % (1 << 32), None)
         ack = 0 if self.decoder.last_seq is None else self.decoder.last_seq
         frame = CommandFrame(
             Header(self.session, self._seq, time.monotonic_ns()), mode, *command, ack_state_seq=ack

@@ -61,6 +61,8 @@ class Fault(enum.IntFlag):
     HEARTBEAT = enum.auto()
     COMMAND = enum.auto()
     CONTROLLER = enum.auto()
+    LOOP_STALL = enum.auto()
+    LATENCY = enum.auto()
 
 
 class Mode(enum.Enum):
@@ -87,6 +89,10 @@ class SafetyConfig:
             network or a busy computer bunches.
         state_timeout_s: W_state, the oldest state the controller may act on [s] (3 T_b).
         heartbeat_timeout_s: the e-stop source's heartbeat timeout [s].
+        loop_stall_s: a control period longer than this is a stalled controller (its plan is stale;
+            a paused process, A2) [s]. Periods on this project's 2-core VM reach 5-9 ms.
+        latency_max_s: the longest round trip from sending a CMD frame to receiving the STATE frame
+            that acknowledges it (``ack_cmd_seq``) [s]: the robot's command watchdog W_cmd.
         ramp_s: the ramp to the stand after arming [s], >= 1.
         kd_safe: the damping command's joint damping [N m s/rad].
         stand_kp, stand_kd: the ramp's joint gains [N m/rad], [N m s/rad].
@@ -114,6 +120,8 @@ class SafetyConfig:
     robot_tick_s: float = 0.001
     state_timeout_s: float = 0.006
     heartbeat_timeout_s: float = 0.2
+    loop_stall_s: float = 0.02
+    latency_max_s: float = 0.012
     ramp_s: float = 1.0
     kd_safe: float = 0.5
     stand_kp: float = 20.0
@@ -162,6 +170,7 @@ class SafetyConfig:
             (self.stand_kp <= self.kp_max, "stand_kp must be <= kp_max"),
             (self.tilt_max_rad <= math.pi, "tilt_max_rad must be <= pi"),
             (self.state_timeout_s >= self.bridge_period_s, "state_timeout_s must be >= bridge_period_s"),
+            (self.loop_stall_s >= self.control_period_s, "loop_stall_s must be >= control_period_s"),
         )  # fmt: skip
         for holds, message in rules:
             if not holds:
@@ -326,6 +335,18 @@ class SafetySupervisor:
     def controller_failed(self) -> None:
         """The controller's tick raised or gave no command: damping, latched."""
         self._raise(Fault.CONTROLLER)
+
+    def loop_period(self, period_s: float) -> None:
+        """The controller's loop took ``period_s`` [s] since its last tick: beyond ``loop_stall_s``
+        its plan is stale (a paused or starved process): damping, latched."""
+        if period_s > self.config.loop_stall_s:
+            self._raise(Fault.LOOP_STALL)
+
+    def round_trip(self, rtt_s: float) -> None:
+        """A STATE frame acknowledged a CMD frame sent ``rtt_s`` [s] before it arrived: beyond
+        ``latency_max_s``, while not disarmed, the robot acts on commands too old: damping, latched."""
+        if rtt_s > self.config.latency_max_s and self.mode is not Mode.DISARMED:
+            self._raise(Fault.LATENCY)
 
     def tick(self, t_s: float) -> Fault:
         """The watchdogs at control tick ``t_s``: a state older than ``state_timeout_s`` or an e-stop

@@ -4,10 +4,14 @@ flight log and its plots, and clear refusals of bad arguments."""
 from __future__ import annotations
 
 import json
+import os
+import signal
 import socket
 import subprocess
 import sys
+import time
 
+import numpy as np
 import pytest
 
 from deploy.cli import main
@@ -67,3 +71,41 @@ def test_bad_arguments_are_refused_with_a_clear_message(argv, words, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(argv)
     assert exit_.value.code == 2 and words in capsys.readouterr().err
+
+
+def test_a_paused_controller_is_damped_by_the_robots_watchdog_and_stays_damped(tmp_path):
+    """A2, free-running: the controller process is stopped (SIGSTOP) for 0.3 s while it holds the
+    stand. The robot's drivers damp after their watchdog; after SIGCONT the controller sees its own
+    stall and sends no ACTIVE frame again: it needs a re-arm. The watchdogs are set to 50 ms and
+    the stall limit to 0.1 s, so that a loaded CI machine's scheduling does not trip them first."""
+    robot, ctrl = free_port(), free_port()
+    safety = tmp_path / "safety.json"
+    safety.write_text(json.dumps({"state_timeout_s": 0.05, "latency_max_s": 0.05, "loop_stall_s": 0.1}))
+    server = subprocess.Popen(
+        [sys.executable, "-m", "deploy", "sim-robot", "--bind", f"127.0.0.1:{robot}", "--controller",
+         f"127.0.0.1:{ctrl}", "--seconds", "5", "--watchdog-ms", "50", "--out", str(tmp_path / "robot")],
+        stdout=subprocess.DEVNULL,
+    )  # fmt: skip
+    controller = subprocess.Popen(
+        [sys.executable, "-m", "deploy", "run", "--robot", f"udp://127.0.0.1:{robot}", "--bind",
+         f"127.0.0.1:{ctrl}", "--task", "stand", "--seconds", "7", "--arm", "--safety", str(safety),
+         "--log", str(tmp_path / "ctrl")],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert "controller session" in controller.stdout.readline()  # its loop starts now
+    assert "armed at" in controller.stdout.readline()
+    time.sleep(1.5)  # the 1 s ramp, then holding the stand
+    os.kill(controller.pid, signal.SIGSTOP)
+    time.sleep(0.3)
+    os.kill(controller.pid, signal.SIGCONT)
+    controller.communicate(timeout=60)
+    server.wait(timeout=60)
+    metrics = json.loads((tmp_path / "robot" / "metrics.json").read_text())
+    report = json.loads((tmp_path / "ctrl" / "report.json").read_text())
+    commands = np.load(tmp_path / "robot" / "commands.npz")
+    modes = commands["mode"]
+    active = np.flatnonzero(modes == 2)
+    assert active.size > 250 and metrics["watchdog_damp_steps"] > 0
+    first_damp_after = active[0] + np.argmax(modes[active[0] :] == 1)
+    assert first_damp_after > active[0] and not (modes[first_damp_after:] == 2).any()
+    assert report["mode"] == "DISARMED" and "LOOP_STALL" in report["faults"]

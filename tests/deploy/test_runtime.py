@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from deploy.faults import parse_fault
+from deploy.faults import LinkFaultInjector, parse_fault
 from deploy.protocol import MODE_ACTIVE, MODE_DAMP, MSG_CMD, MSG_STATE, Accept, FrameDecoder
 from deploy.runtime import ControllerRuntime
 from deploy.sim_robot import FAULT_WATCHDOG, FirmwareConfig, SimRobot
@@ -33,11 +33,15 @@ class Loop:
         self.sent: list[tuple[float, int]] = []
         self.armed = False
 
-    def run(self, seconds: float, drop_state=lambda t: False, drop_command=lambda t: False) -> None:
+    def run(
+        self, seconds: float, drop_state=lambda t: False, drop_command=lambda t: False, link=None
+    ) -> None:
+        """``seconds`` of lockstep; ``link``, a LinkFaultInjector, carries the frames both ways."""
         for _ in range(round(seconds / T_B)):
             t = self.robot.t_s
-            if not drop_state(t):
-                self.runtime.on_state(self.state, t)
+            states = [self.state] if link is None else self._through(link, "state", self.state, t)
+            for state in states if not drop_state(t) else []:
+                self.runtime.on_state(state, t)
             self.supervisor.heartbeat(t)
             if not self.armed:  # the operator arms as soon as the robot's state arrives
                 self.armed = self.supervisor.arm(t)
@@ -45,9 +49,19 @@ class Loop:
             decoded = self.recorder.decode(data)
             assert isinstance(decoded, Accept)
             self.sent.append((t, decoded.frame.mode))
-            if not drop_command(t):
-                self.robot.receive(data)
+            commands = [data] if link is None else self._through(link, "cmd", data, t)
+            for command in commands if not drop_command(t) else []:
+                self.robot.receive(command)
             self.state = self.robot.step()
+
+    def _through(self, link, direction: str, data: bytes, t: float) -> list[bytes]:
+        link.send(direction, data, t)
+        due = link.due(t)
+        self._pending = getattr(self, "_pending", {"cmd": [], "state": []})
+        for d, frame in due:
+            self._pending[d].append(frame)
+        out, self._pending[direction] = self._pending[direction], []
+        return out
 
     def trace(self) -> np.ndarray:
         return np.array(self.robot.trace)  # t, p (3), v (3)
@@ -140,3 +154,29 @@ def test_a_robot_fault_while_trotting_latches_its_fault_and_damping_follows(faul
     assert first_damp - 1.5 <= (SAFETY.imu_freeze_s + 2 * T_B if expected is Fault.IMU_FROZEN else 2 * T_B)
     assert {mode for t, mode in loop.sent if t >= first_damp} == {MODE_DAMP}
     assert {mode for t, mode in loop.sent if 1.05 < t < 1.5} == {MODE_ACTIVE}
+
+
+def test_a_round_trip_beyond_the_command_watchdog_is_a_latency_fault_and_damping_follows():
+    """A8: from 1.6 s every CMD frame is 7 ms late and every STATE frame 5 ms (each onset gap within
+    its watchdog; a 13 ms round trip, beyond the 12 ms limit): the controller latches LATENCY at the
+    first late acknowledgement and sends only damping."""
+    loop = Loop()
+    delays = [parse_fault("delay,ms=7,dir=cmd,at=1.6"), parse_fault("delay,ms=5,dir=state,at=1.6")]
+    loop.run(1.7, link=LinkFaultInjector(delays))
+    trips = loop.runtime.round_trips_s
+    assert max(trips[:100]) <= 0.0011 and max(trips) > SAFETY.latency_max_s
+    assert loop.supervisor.faults == Fault.LATENCY
+    first_damp = min(t for t, mode in loop.sent if mode == MODE_DAMP and t >= 1.6)
+    assert first_damp - 1.6 <= 0.007 + 0.005 + 2 * T_B  # the first late acknowledgement
+    assert {mode for t, mode in loop.sent if t >= first_damp} == {MODE_DAMP}
+
+
+def test_ten_percent_loss_both_ways_is_counted_exactly_and_the_trot_goes_on():
+    """A4: 10 % of the frames lost each way while trotting: the robot's decoder counts exactly the
+    commands dropped, and nothing trips (every gap is within the watchdogs)."""
+    loop = Loop()
+    link = LinkFaultInjector([parse_fault("drop,p=0.1,at=1.2")], seed=4)
+    loop.run(2.5, link=link)
+    assert loop.robot.decoder.counters["lost"] == link.counters["drop:cmd"] > 100
+    assert not loop.supervisor.faults and loop.robot.damp_steps == 0
+    assert np.array(loop.robot.trace)[:, 3].min() > 0.15

@@ -270,3 +270,19 @@ def test_fuzz_after_any_fault_only_damping_until_an_explicit_rearm_and_the_ramp(
                 assert not cmd.tau_ff.any() and (cmd.kp == CONFIG.stand_kp).all()
         else:
             assert is_damping((mode, cmd))
+
+
+def test_a_stalled_loop_and_a_long_round_trip_latch_while_armed():
+    """A2 (the controller's side) and A8: a control period beyond ``loop_stall_s`` or a round trip
+    beyond ``latency_max_s`` gives damping, latched; a long round trip while disarmed does not."""
+    sup = SafetySupervisor(CONFIG, STAND)
+    sup.round_trip(1.0)
+    assert not sup.faults
+    for report, fault in ((lambda s: s.loop_period(CONFIG.loop_stall_s * 1.01), Fault.LOOP_STALL),
+                          (lambda s: s.round_trip(CONFIG.latency_max_s * 1.01), Fault.LATENCY)):  # fmt: skip
+        sup, t = armed()
+        sup.loop_period(CONFIG.loop_stall_s)
+        sup.round_trip(CONFIG.latency_max_s)
+        assert not sup.faults
+        report(sup)
+        assert sup.faults == fault and is_damping(sup.command(t, wanted())) and sup.mode is Mode.DISARMED
