@@ -63,9 +63,13 @@ def _one(seconds: float, period_s: float, realtime: dict, folder: Path) -> dict:
 
         gc.unfreeze()
     period_ns = round(period_s * 1e9)
+    stages = {k: summary(v) for k, v in report.stage_ns.items()}
+    stack = report.stage_ns["stack"]
+    for name, mpc in (("stack, MPC ticks", True), ("stack, servo only", False)):
+        stages[name] = summary([ns for ns, m in zip(stack, report.mpc_tick, strict=True) if ns and m == mpc])
     return {"realtime": got, "period_error": summary(report.period_error_ns, period_ns),
             "compute": summary(report.compute_ns), "faults": repr(runtime.supervisor.faults),
-            "stages": {k: summary(v) for k, v in report.stage_ns.items()}}  # fmt: skip
+            "stages": stages}  # fmt: skip
 
 
 def bench_loop(seconds: float, period_s: float, out_dir: Path | None = None) -> dict:
@@ -76,13 +80,15 @@ def bench_loop(seconds: float, period_s: float, out_dir: Path | None = None) -> 
             results[name] = _one(seconds, period_s, realtime, Path(scratch) / name)
     print(f"control period {period_s * 1e3:g} ms, {seconds:g} s per row [us]")
     print(
-        f"{'configuration':26s} {'what':14s} {'p50':>8s} {'p99':>8s} {'p99.9':>8s} {'max':>8s} {'misses':>7s}"
+        f"{'configuration':26s} {'what':20s} {'p50':>8s} {'p99':>8s} {'p99.9':>8s} {'max':>8s} {'misses':>7s}"
     )
     for name, r in results.items():
         rows = [("period error", r["period_error"]), ("compute", r["compute"])]
         rows += [(f"  {stage}", figures) for stage, figures in r["stages"].items()]
         for what, f in rows:
-            print(f"{name:26s} {what:14s} {f['p50_us']:8.0f} {f['p99_us']:8.0f} {f['p99.9_us']:8.0f} "
+            if not f["n"]:
+                continue
+            print(f"{name:26s} {what:20s} {f['p50_us']:8.0f} {f['p99_us']:8.0f} {f['p99.9_us']:8.0f} "
                   f"{f['max_us']:8.0f} {f.get('misses', ''):>7}")  # fmt: skip
         print(f"{name:26s} settings: {r['realtime'] or 'none'}; faults at the end: {r['faults']}")
     if out_dir is not None:

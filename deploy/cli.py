@@ -95,7 +95,7 @@ def _parser() -> argparse.ArgumentParser:
         "--vx", type=float, default=0.5, help="the commanded speed, for the velocity error [m/s]"
     )
     sim.add_argument("--watchdog-ms", type=_positive, default=12.0, help="the drivers' command watchdog [ms]")
-    sim.add_argument("--wait", type=_positive, default=30.0, help="longest wait for the controller [s]")
+    sim.add_argument("--wait", type=_positive, default=120.0, help="longest wait for the controller [s]")
     sim.add_argument("--out", type=Path, required=True)
 
     proxy = commands.add_parser("inject", help="a UDP proxy applying link faults")
@@ -295,6 +295,7 @@ def _sim_robot(args, parser) -> int:
             record = serve(robot, endpoint, settings, injector, should_stop=stop)
         robot_faults = [f.at_s for f in args.fault if f.kind not in LINK_KINDS]
         result = metrics(robot, record, settings, min(robot_faults) if robot_faults else None)
+        result["frames"]["received"] = endpoint.counters["received"]  # datagrams, before any link fault
         if injector is not None:
             result["injected"] = dict(injector.counters)
         _write(args.out, "metrics.json", result)

@@ -13,9 +13,9 @@
 4. the runtime's tick makes the CMD frame, which is sent (and logged).
 
 In ``lockstep`` the loop does not follow the wall clock: each tick waits for the next STATE frame
-(up to ``lockstep_timeout_s``; once the robot has answered, a wait that long ends the run) and
-the controller's clock advances one period per tick, so a run against a lockstep robot is
-repeatable.
+(up to ``lockstep_timeout_s``, ``first_state_wait_s`` for the first; a wait that long ends the
+run) and the controller's clock advances one period per tick, so a run against a lockstep robot
+is repeatable.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ class ControllerLoopSettings:
         arm_timeout_s: give up arming after this long [s].
         lockstep: tick on each STATE frame, on a clock that advances one period per tick.
         lockstep_timeout_s: in lockstep, the longest wait for a STATE frame [s of wall time].
+        first_state_wait_s: in lockstep, the longest wait for the robot's first state [s].
     """
 
     period_s: float = 0.002
@@ -50,6 +51,7 @@ class ControllerLoopSettings:
     arm_timeout_s: float = 5.0
     lockstep: bool = False
     lockstep_timeout_s: float = 1.0
+    first_state_wait_s: float = 120.0
 
 
 @dataclass
@@ -101,8 +103,9 @@ def run_controller(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: 
         if should_stop():
             break
         if settings.lockstep:
-            if not endpoint.wait(settings.lockstep_timeout_s) and runtime.decoder.counters["accepted"]:
-                break  # the lockstep robot stopped
+            first = not runtime.decoder.counters["accepted"]
+            if not endpoint.wait(settings.first_state_wait_s if first else settings.lockstep_timeout_s):
+                break  # no lockstep robot, or it stopped
             woke = time.monotonic_ns()
             t = k * settings.period_s
         else:

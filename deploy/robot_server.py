@@ -51,7 +51,7 @@ class ServerSettings:
     state_every: int = 2
     lockstep: bool = False
     lockstep_timeout_s: float = 1.0
-    wait_s: float = 30.0
+    wait_s: float = 120.0
     vx_mps: float = 0.5
     settle_s: float = 3.5
 
@@ -165,7 +165,8 @@ def metrics(
     Keys: ``survived`` (the true CoM stayed above 0.12 m with the body's z axis within 1 rad of
     vertical), ``mean_vel_error_mps`` (mean |v_xy - (vx_mps, 0)| of the true CoM from ``settle_s``
     after the first ACTIVE frame to the end; NaN if the run ended before), ``frames`` (the CMD
-    decoder's counters: accepted, lost and each reject reason), ``damp_frames`` (accepted CMD
+    decoder's counters: accepted, lost and each reject reason; the command adds ``received``, the
+    datagrams that reached the socket), ``damp_frames`` (accepted CMD
     frames in DAMP), ``watchdog_damp_steps`` (steps damped by the drivers' watchdog),
     ``first_damp_after_fault_ms`` (from ``fault_at_s`` to the first DAMP frame after it; None
     without a fault or without such a frame), ``seconds`` (simulated), ``steps``, ``wall_s`` (the

@@ -29,16 +29,16 @@ def test_sim_robot_and_run_trot_in_lockstep_as_two_processes_and_the_log_plots(t
     server = subprocess.Popen(
         [sys.executable, "-m", "deploy", "sim-robot", "--bind", f"127.0.0.1:{robot}", "--controller",
          f"127.0.0.1:{ctrl}", "--lockstep", "--seconds", "3.2", "--fault", "drop,p=0.01,dir=cmd",
-         "--out", str(tmp_path / "robot")],
+         "--wait", "600", "--out", str(tmp_path / "robot")],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     run = subprocess.run(
         [sys.executable, "-m", "deploy", "run", "--robot", f"udp://127.0.0.1:{robot}",
          "--bind", f"127.0.0.1:{ctrl}", "--task", "trot", "--seconds", "4", "--arm", "--lockstep",
          "--session", "9", "--log", str(tmp_path / "ctrl")],
-        capture_output=True, text=True, timeout=240,
+        capture_output=True, text=True, timeout=900,  # a fresh install compiles the kernels first
     )  # fmt: skip
-    server.wait(timeout=60)
+    server.wait(timeout=120)
     assert run.returncode == 0, run.stderr
     metrics = json.loads((tmp_path / "robot" / "metrics.json").read_text())
     report = json.loads((tmp_path / "ctrl" / "report.json").read_text())
@@ -83,7 +83,8 @@ def test_a_paused_controller_is_damped_by_the_robots_watchdog_and_stays_damped(t
     safety.write_text(json.dumps({"state_timeout_s": 0.05, "latency_max_s": 0.05, "loop_stall_s": 0.1}))
     server = subprocess.Popen(
         [sys.executable, "-m", "deploy", "sim-robot", "--bind", f"127.0.0.1:{robot}", "--controller",
-         f"127.0.0.1:{ctrl}", "--seconds", "5", "--watchdog-ms", "50", "--out", str(tmp_path / "robot")],
+         f"127.0.0.1:{ctrl}", "--seconds", "5", "--watchdog-ms", "50", "--wait", "600",
+         "--out", str(tmp_path / "robot")],
         stdout=subprocess.DEVNULL,
     )  # fmt: skip
     controller = subprocess.Popen(
