@@ -238,6 +238,7 @@ def _run(args, parser) -> int:
         "gate": dict(supervisor.counters), "realtime": realtime, "skipped": report.skipped_deadlines,
         "period_error": summary(report.period_error_ns, period_ns), "compute": summary(report.compute_ns),
         "stages": {name: summary(values) for name, values in report.stage_ns.items()},
+        "round_trip": summary([1e9 * rtt for rtt in runtime.round_trips_s]),
         "log_dropped": 0 if log is None else log.dropped,
         "policy": None if policy is None else policy.counters,
     }  # fmt: skip

@@ -13,7 +13,8 @@
   against a lockstep controller.
 
 Link faults (:class:`deploy.faults.LinkFaultInjector`) can act on the robot's own socket, on
-simulated time: ``cmd`` frames as they arrive, ``state`` frames as they leave.
+simulated time: ``cmd`` frames as they arrive, ``state`` frames as they leave, from the first
+valid CMD on (before it, simulated time stands still).
 
 :func:`metrics` summarises a run: survival, velocity tracking, frames per verdict, damping.
 """
@@ -72,11 +73,12 @@ def serve(robot: SimRobot, endpoint: UdpEndpoint, settings: ServerSettings,
           injector: LinkFaultInjector | None = None, should_stop=lambda: False) -> ServerRecord:  # fmt: skip
     """Run the server of the module docstring on a reset ``robot`` (its first STATE frame sent here)."""
     record = ServerRecord(commands=[])
-    link = _Link(robot, endpoint, injector, record)
+    link = _Link(robot, endpoint, None, record)  # simulated time stands still until the first CMD
     physics_dt = robot.backend.physics_dt_s
     link.send(robot.state_frame())
     if not _wait_for_controller(robot, link, settings, physics_dt, should_stop):
         return record
+    link.injector = injector
     record.started_wall_s = time.monotonic()
     timer = PeriodicTimer(physics_dt)
     for step in range(round(settings.seconds / physics_dt)):

@@ -41,8 +41,9 @@ from rfmpc.stack import JointCommand, LocomotionStack, Measurement
 
 MAX_CATCH_UP = 4
 """The most states one tick steps the stack through (older ones are dropped)."""
-ROUND_TRIPS_KEPT = 4096
-"""CMD send times kept for the round-trip check, and round trips kept in ``round_trips_s``."""
+ROUND_TRIPS_KEPT = 65536
+"""CMD send times kept for the round-trip check; ``round_trips_s`` keeps between one and two times
+as many round trips (about 2-4 min at 500 Hz)."""
 
 
 class ControllerRuntime:
@@ -101,7 +102,8 @@ class ControllerRuntime:
             sent = self._sent_at.pop(result.frame.ack_cmd_seq, None)  # the first acknowledgement only
             if sent is not None:
                 self.round_trips_s.append(t_s - sent)
-                del self.round_trips_s[:-ROUND_TRIPS_KEPT]
+                if len(self.round_trips_s) > 2 * ROUND_TRIPS_KEPT:
+                    del self.round_trips_s[:-ROUND_TRIPS_KEPT]
                 self.supervisor.round_trip(t_s - sent)
         return result
 
