@@ -46,7 +46,7 @@ def _one(seconds: float, period_s: float, realtime: dict, folder: Path) -> dict:
         stdout=subprocess.DEVNULL,
     )  # fmt: skip
     try:
-        stack = LocomotionStack.from_config(task_config("trot", 0.5, period_s))
+        stack = LocomotionStack.from_config(task_config("trot", 0.5, period_s, SafetyConfig().mpc_budget_s))
         stack.reset(standing_measurement(0.0))
         for k in range(1, 8):
             stack.step(standing_measurement(k * period_s))

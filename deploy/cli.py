@@ -202,7 +202,8 @@ def _run(args, parser) -> int:
             if args.friction
             else None
         )
-        stack = LocomotionStack.from_config(task_config(args.task, args.speed, 1.0 / args.rate_hz))
+        budget = None if args.lockstep else safety.mpc_budget_s  # lockstep: simulated time, no deadline
+        stack = LocomotionStack.from_config(task_config(args.task, args.speed, 1.0 / args.rate_hz, budget))
     except (SafetyConfigError, CalibrationError, ConfigError) as error:
         parser.error(str(error))
     session = int.from_bytes(os.urandom(4), "little") if args.session is None else args.session

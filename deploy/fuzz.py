@@ -77,12 +77,15 @@ def _float32_edit(rng: np.random.Generator) -> float:
     return float(np.frombuffer(rng.bytes(4), dtype="<f4")[0])
 
 
-def _reseal(body: bytearray) -> bytes:
+def reseal(body: bytearray) -> bytes:
+    """``body``, a whole frame, with its CRC-32 trailer recomputed over what precedes it."""
     struct.pack_into("<I", body, len(body) - 4, zlib.crc32(bytes(body[:-4])))
     return bytes(body)
 
 
-def _in_range(kind: int, values: np.ndarray, mode: int, lim: FieldLimits) -> bool:
+def in_range(kind: int, values: np.ndarray, mode: int, lim: FieldLimits) -> bool:
+    """Whether a ``kind`` frame's 60 payload floats (as on the wire, in order) and mode byte (CMD)
+    are all finite and within ``lim``: what the decoder must accept."""
     if not np.isfinite(values).all():
         return False
     if kind == MSG_CMD:
@@ -99,7 +102,8 @@ def _in_range(kind: int, values: np.ndarray, mode: int, lim: FieldLimits) -> boo
     return all((np.abs(v) <= b).all() for b, v in bounds) and 0.0 <= values[58] <= lim.vbus_v
 
 
-def _decoded_floats(frame) -> np.ndarray:
+def decoded_floats(frame) -> np.ndarray:
+    """(60,) a decoded frame's payload floats in wire order."""
     if isinstance(frame, CommandFrame):
         return np.stack([frame.q, frame.dq, frame.kp, frame.kd, frame.tau_ff], axis=1).ravel()
     joints = np.stack([frame.q, frame.dq, frame.tau_est, frame.temp], axis=1).ravel()
@@ -171,11 +175,11 @@ def fuzz_edited(rng: np.random.Generator, cases: int, kind: int) -> _Tally:
         mode = body[28]
         if kind == MSG_CMD and rng.random() < 0.1:
             mode = body[28] = int(rng.integers(0, 256))
-        accepted = _timed(tally, FrameDecoder(kind, session=SESSION), _reseal(body))
-        expected = _in_range(kind, values, mode, limits)
+        accepted = _timed(tally, FrameDecoder(kind, session=SESSION), reseal(body))
+        expected = in_range(kind, values, mode, limits)
         if (accepted is not None) != expected:
             tally.violations += 1
-        elif accepted is not None and not np.array_equal(_decoded_floats(accepted.frame), values):
+        elif accepted is not None and not np.array_equal(decoded_floats(accepted.frame), values):
             tally.violations += 1
     return tally
 
@@ -208,7 +212,7 @@ def fuzz_encoder(rng: np.random.Generator, cases: int) -> _Tally:
         tally.outcomes["accepted"] += 1
         result = decoder.decode(data)
         round_trip = isinstance(result, Accept) and np.array_equal(
-            _decoded_floats(result.frame), joints.T.ravel().astype(np.float32).astype(float)
+            decoded_floats(result.frame), joints.T.ravel().astype(np.float32).astype(float)
         )
         tally.violations += (not encodable) or not round_trip
     return tally

@@ -157,13 +157,17 @@ def _message(topic: str, payload: bytes, decoders: dict) -> dict | None:
 
 def _write_log(reader, path: str) -> None:
     """The child process: records from ``reader`` (until the parent closes it) into the MCAP file,
-    at a lower scheduling priority than the loop it logs."""
+    in the idle scheduling class (Linux's SCHED_IDLE; elsewhere at nice 19), so that it takes the
+    CPU only from what the loop and its robot leave."""
     from mcap.writer import CompressionType, Writer
 
     try:
-        os.nice(10)
-    except OSError:
-        pass
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        try:
+            os.nice(19)
+        except OSError:
+            pass
     with open(path, "wb") as file:
         writer = Writer(file, compression=CompressionType.NONE)
         writer.start(profile="", library="rfmpc.deploy")

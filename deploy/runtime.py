@@ -10,7 +10,8 @@ tick. A tick:
    (:class:`rfmpc.stack.LocomotionStack`, reset on the first active tick, so that the task starts
    from the stand the ramp left) on that state, the robot's own estimator and contact observer
    seeing it; an exception there is a controller fault, never a crash;
-3. passes the stack's command through the supervisor's gate (damping unless armed, fault-free
+3. shows a new MPC result to the supervisor (unsolved ones in a row are a fault), then passes
+   the stack's command through the supervisor's gate (damping unless armed, fault-free
    and validated);
 4. encodes it (the encoder's finite check sits behind the gate's, so nothing non-finite reaches
    ``struct.pack``).
@@ -61,14 +62,16 @@ class ControllerRuntime:
 
     Attributes:
         decoder: the STATE decoder, with its counters.
-        counters: ``ticks``, ``stack_steps``, ``controller_errors``, ``encode_errors``.
+        counters: ``ticks``, ``stack_steps``, ``controller_errors``, ``encode_errors`` and one per
+            MPC outcome (``mpc_solved``, ``mpc_late``, ... of :class:`rfmpc.solvers.QPStatus`).
         last_command: the (mode, :class:`rfmpc.stack.JointCommand`) of the latest tick.
         stage_ns: the latest tick's compute time per stage [ns]: ``stack`` (0 when it did not
             step), ``gate`` (the supervisor) and ``encode``.
         round_trips_s: the latest round trips [s]: from a CMD frame's tick to the arrival of the
             first STATE frame that acknowledges it (each checked by the supervisor).
         stepped: whether the latest tick stepped the stack.
-        mpc_solved: whether that step solved a new MPC.
+        mpc_solved: whether that step ran a new MPC update (each shown to the supervisor,
+            :meth:`deploy.supervisor.SafetySupervisor.mpc_update`, before the tick's gate).
     """
 
     def __init__(
@@ -122,7 +125,8 @@ class ControllerRuntime:
         that the estimator sees every sample."""
         sup = self.supervisor
         if sup.mode is not Mode.ACTIVE:  # active after the tick's watchdogs: the state is fresh
-            self._started, self._unstepped = False, []
+            # The newest state waits for the first active tick, which may come with no new arrival.
+            self._started, self._unstepped, self._last_desired = False, self._unstepped[-1:], None
             return None
         if not self._unstepped:  # no new state since the last step: hold its command
             return self._last_desired
@@ -156,13 +160,17 @@ class ControllerRuntime:
         self.supervisor.tick(t_s)
         desired = self._desired(t_s)
         t1 = time.perf_counter_ns()
-        mode, command = self.supervisor.command(t_s, desired)
-        t2 = time.perf_counter_ns()
         self.stepped = self.counters["stack_steps"] > steps
+        self.mpc_solved = False
         if self.stepped:
             latest = self.stack.last_command
             mpc = None if latest is None else latest.mpc
             self.mpc_solved, self._last_mpc = mpc is not self._last_mpc, mpc
+            if self.mpc_solved and mpc is not None:
+                self.counters[f"mpc_{mpc.status.value}"] += 1
+                self.supervisor.mpc_update(mpc.ok)
+        mode, command = self.supervisor.command(t_s, desired)
+        t2 = time.perf_counter_ns()
         self.stage_ns["stack"], self.stage_ns["gate"] = (t1 - t0) if self.stepped else 0, t2 - t1
         self.last_command = (mode, command)
         self._seq = (self._seq + 1) % (1 << 32)

@@ -17,6 +17,9 @@ simulation. Its rules:
 * **Watchdogs** (:meth:`tick`, every control tick): a state older than ``state_timeout_s`` and an
   e-stop heartbeat older than ``heartbeat_timeout_s`` are faults while armed; a pressed e-stop is
   one at once (:meth:`press_estop`), and releasing it alone resumes nothing.
+* **The MPC** (:meth:`mpc_update`, on every new MPC result): more than ``mpc_failures_max``
+  unsolved updates in a row (failed, infeasible, capped, ill-conditioned, or late: found after
+  ``mpc_budget_s``) are a fault; until then the MPC's own fallback holds the last good forces.
 * **The command gate** (:meth:`command`): a non-finite value, a negative or excessive gain, or a
   torque beyond twice ``tau_max`` is a fault; a torque between one and two ``tau_max`` is clipped
   and a position target beyond the joint range is moved into it, each counted.
@@ -63,6 +66,7 @@ class Fault(enum.IntFlag):
     CONTROLLER = enum.auto()
     LOOP_STALL = enum.auto()
     LATENCY = enum.auto()
+    SOLVER = enum.auto()
 
 
 class Mode(enum.Enum):
@@ -93,6 +97,12 @@ class SafetyConfig:
             a paused process, A2) [s]. Periods on this project's 2-core VM reach 5-9 ms.
         latency_max_s: the longest round trip from sending a CMD frame to receiving the STATE frame
             that acknowledges it (``ack_cmd_seq``) [s]: the robot's command watchdog W_cmd.
+        mpc_budget_s: the longest an MPC update may take in a free-running loop [s]: a solution
+            found later is discarded (:attr:`rfmpc.mpc.ConvexMPC.time_budget_s`), as its tick's
+            deadline has passed. T_c minus the rest of the tick (about 0.5 ms).
+        mpc_failures_max: unsolved MPC updates in a row that the MPC's fallback (the last good
+            forces on the legs now in stance) may cover; one more is a fault. 3 at 250 Hz is
+            12 ms, half the trot's 6-step horizon.
         ramp_s: the ramp to the stand after arming [s], >= 1.
         kd_safe: the damping command's joint damping [N m s/rad].
         stand_kp, stand_kd: the ramp's joint gains [N m/rad], [N m s/rad].
@@ -122,6 +132,8 @@ class SafetyConfig:
     heartbeat_timeout_s: float = 0.2
     loop_stall_s: float = 0.02
     latency_max_s: float = 0.012
+    mpc_budget_s: float = 0.0015
+    mpc_failures_max: int = 3
     ramp_s: float = 1.0
     kd_safe: float = 0.5
     stand_kp: float = 20.0
@@ -171,6 +183,8 @@ class SafetyConfig:
             (self.tilt_max_rad <= math.pi, "tilt_max_rad must be <= pi"),
             (self.state_timeout_s >= self.bridge_period_s, "state_timeout_s must be >= bridge_period_s"),
             (self.loop_stall_s >= self.control_period_s, "loop_stall_s must be >= control_period_s"),
+            (self.mpc_budget_s <= self.control_period_s, "mpc_budget_s must be <= control_period_s"),
+            (float(self.mpc_failures_max).is_integer(), "mpc_failures_max must be a whole number"),
         )  # fmt: skip
         for holds, message in rules:
             if not holds:
@@ -211,8 +225,8 @@ class SafetySupervisor:
     Attributes:
         mode: :class:`Mode`.
         faults: the latched :class:`Fault` bits.
-        counters: ``clipped_torque``, ``clamped_target``, ``damping`` (ticks that sent damping),
-            ``ramp``, ``active`` and one per fault kind raised (``fault_<name>``).
+        counters: ``clipped_torque``, ``clamped_target``, ``mpc_unsolved``, ``damping`` (ticks that
+            sent damping), ``ramp``, ``active`` and one per fault kind raised (``fault_<name>``).
         refusal: why the last :meth:`arm` or :meth:`clear_faults` refused (empty when it did not).
 
     Raises:
@@ -241,6 +255,7 @@ class SafetySupervisor:
         self._q_high = [hi + config.q_margin_rad for hi in config.q_max_rad]
         self._previous_q: list[float] = []
         self._previous_imu: list[float] = []
+        self._mpc_failures = 0  # unsolved MPC updates in a row
         self._heartbeat_t: float | None = None
         self._estop_pressed = False
         self._ramp_start_t = 0.0
@@ -348,6 +363,17 @@ class SafetySupervisor:
         if rtt_s > self.config.latency_max_s and self.mode is not Mode.DISARMED:
             self._raise(Fault.LATENCY)
 
+    def mpc_update(self, solved: bool) -> None:
+        """A new MPC result, ``solved`` or not: more than ``mpc_failures_max`` unsolved in a row,
+        while not disarmed, is a fault: damping, latched. Counted as ``mpc_unsolved``."""
+        if solved:
+            self._mpc_failures = 0
+            return
+        self._mpc_failures += 1
+        self.counters["mpc_unsolved"] += 1
+        if self._mpc_failures > self.config.mpc_failures_max and self.mode is not Mode.DISARMED:
+            self._raise(Fault.SOLVER)
+
     def tick(self, t_s: float) -> Fault:
         """The watchdogs at control tick ``t_s``: a state older than ``state_timeout_s`` or an e-stop
         heartbeat older than ``heartbeat_timeout_s`` is a fault while not disarmed. Returns the
@@ -399,7 +425,7 @@ class SafetySupervisor:
         self.refusal = f"latched faults {self.faults!r}" if self.faults else self._unsafe_now(t_s)
         if self.refusal:
             return False
-        self.mode, self._ramp_start_t = Mode.RAMPING, t_s
+        self.mode, self._ramp_start_t, self._mpc_failures = Mode.RAMPING, t_s, 0
         self._ramp_from = np.asarray(self._state.q, dtype=float).copy()
         return True
 

@@ -5,7 +5,8 @@ about the reference (scheme 1), condense the QP of eqs. 27-39, solve it with a p
 and return the first-step forces. The operating-point force u_op becomes the applied force only
 after a successful solve; a failed or infeasible solve never raises and never touches u_op.
 Fallback on failure (documented contract): hold u_op on legs in stance now (legs that had no held
-force get their reference force u_d), zero on swing legs.
+force get their reference force u_d), zero on swing legs. With a time budget, a solution found
+after it is discarded the same way (status LATE): a real-time loop acts on no stale plan.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfmpc import jit, qp_kernels, so3
+from rfmpc import jit, qp_dual, qp_kernels, so3
 from rfmpc.config import ForceConstraint, Linearization, MPCConfig
 from rfmpc.errors import ShapeError
 from rfmpc.euler import rotation_from_euler_zyx
@@ -94,11 +95,18 @@ class ConvexMPC:
         solver: a name of :func:`rfmpc.solvers.make_solver` (default: the compiled dual active-set
             method, exact and deterministic; "proxsuite", "daqp", "quadprog" or any qpsolvers name),
             or a solver object.
+
+    Attributes:
+        time_budget_s: None (default: no budget), or the longest an update may take [s], wall
+            time from its start; a solution found later is discarded: the update returns the
+            fallback with status LATE and u_op unchanged. Wall time makes results depend on the
+            computer's load: simulations leave it None.
     """
 
     def __init__(
         self, config: MPCConfig, robot: RobotParams = PANTHER, solver: str | QPSolver = DEFAULT_SOLVER
     ):
+        self.time_budget_s: float | None = None
         self.config = config
         self.robot = robot
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
@@ -162,16 +170,29 @@ class ConvexMPC:
         return bool(np.isfinite(np.concatenate([a.ravel() for a in arrays])).all())
 
     def update(self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference) -> MPCResult:
-        """One MPC tick. Shapes are checked (ShapeError); non-finite values give INVALID_INPUT."""
+        """One MPC tick. Shapes are checked (ShapeError); non-finite values give INVALID_INPUT.
+
+        Before the solve, H must be finite (else FAILED), positive definite (else FAILED) and have
+        an estimated condition number of at most :data:`rfmpc.qp_dual.CONDITION_LIMIT` (else
+        ILL_CONDITIONED); the dual active-set solver makes the same check on its own
+        factorisation, the others pay one extra Cholesky factorisation for it.
+        """
         start = time.perf_counter()
         self._check_inputs(state, p_feet_world, reference)
         if not self._inputs_finite(state, p_feet_world, reference):
             return self._fallback(reference, QPStatus.INVALID_INPUT, 0.0, -1, start)
         qp, charts = self._build(state, p_feet_world, reference)
+        if not np.isfinite(qp.H).all():  # a problem that overflowed: refused before the solve
+            return self._fallback(reference, QPStatus.FAILED, 0.0, -1, start)
+        if not isinstance(self.solver, DualActiveSetSolver):  # that one checks H itself
+            verdict = DUAL_ACTIVE_SET_STATUS[qp_dual.hessian_check(qp.H)]
+            if verdict is not QPStatus.SOLVED:
+                return self._fallback(reference, verdict, 0.0, -1, start)
         output = self.solver.solve(qp)
-        if output.x is None or not np.isfinite(qp.H).all():
-            status = output.status if output.x is None else QPStatus.FAILED  # a non-finite problem
-            return self._fallback(reference, status, output.solve_time_s, output.iterations, start)
+        if output.x is None:
+            return self._fallback(reference, output.status, output.solve_time_s, output.iterations, start)
+        if self._late(time.perf_counter() - start):
+            return self._fallback(reference, QPStatus.LATE, output.solve_time_s, output.iterations, start)
         plan = qp.plan(output.x, self.config.horizon)
         self._u_op[:] = plan[0]
         return MPCResult(
@@ -184,6 +205,10 @@ class ConvexMPC:
             solve_time_s=output.solve_time_s,
             total_time_s=time.perf_counter() - start,
         )
+
+    def _late(self, elapsed_s: float) -> bool:
+        """Whether an update ``elapsed_s`` [s] long overran :attr:`time_budget_s`."""
+        return self.time_budget_s is not None and elapsed_s > self.time_budget_s
 
     def _build(
         self, state: BodyState, p_feet_world: np.ndarray, reference: HorizonReference
@@ -287,9 +312,12 @@ class RFMPC(ConvexMPC):
     ) -> MPCResult:  # fmt: skip
         """The result of a compiled update that returned ``code``, ``steps`` and the (N*12,) plan and
         predicted states, begun at ``start`` (``time.perf_counter``) and ``elapsed`` [s] long; a
-        solved one becomes the next operating point's forces, the others the fallback."""
+        solved one within the time budget becomes the next operating point's forces, the others
+        the fallback."""
         if code != qp_kernels.UPDATE_SOLVED:
             return self._fallback(reference, _FUSED_STATUS.get(code, QPStatus.FAILED), elapsed, steps, start)
+        if self._late(elapsed):
+            return self._fallback(reference, QPStatus.LATE, elapsed, steps, start)
         n = self.config.horizon
         plan = plan.reshape(n, 4, 3)
         self._u_op[:] = plan[0]

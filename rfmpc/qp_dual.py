@@ -22,8 +22,12 @@ import numpy as np
 
 from rfmpc.jit import njit
 
-SOLVED, INFEASIBLE, MAX_ITER, NOT_CONVEX = 0, 1, 2, 3
+SOLVED, INFEASIBLE, MAX_ITER, NOT_CONVEX, ILL_CONDITIONED = 0, 1, 2, 3, 4
 """Status codes of :func:`solve_dual_active_set`."""
+
+CONDITION_LIMIT = 1e12
+"""Largest accepted estimate of cond_1(H); above it the QP is refused as :data:`ILL_CONDITIONED`
+(its solution would carry about ``cond * 1e-16`` relative error, a force error of 1e-4 or more)."""
 
 _NO_BOUND = 1e20  # |bound| at or above this is absent (rfmpc.qp.INFINITE_BOUND)
 _VIOLATION_TOL = 1e-10  # a constraint counts as violated below -tol (1 + |bound|)
@@ -64,6 +68,94 @@ def _cholesky_inverse(H: np.ndarray) -> tuple[np.ndarray, bool]:
         for col in range(i + 1):
             M[i, col] *= inverse_diagonal
     return M, True
+
+
+@njit(reassociate=True)
+def _apply_inverse(M: np.ndarray, v: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """out = H^-1 v = M^T (M v) for M = L^-1 lower triangular (n, n); ``w`` an (n,) workspace."""
+    n = M.shape[0]
+    for i in range(n):
+        total = 0.0
+        for k in range(i + 1):
+            total += M[i, k] * v[k]
+        w[i] = total
+    out[:] = 0.0
+    for i in range(n):
+        factor = w[i]
+        for k in range(i + 1):
+            out[k] += M[i, k] * factor
+
+
+@njit(reassociate=True)
+def _condition_one_norm(H: np.ndarray, M: np.ndarray) -> float:
+    """An estimate of cond_1(H) = ||H||_1 ||H^-1||_1 from M = L^-1 (H = L L^T), in O(n^2).
+
+    ||H^-1||_1 by Hager's method (W. W. Hager, SIAM J. Sci. Stat. Comput. 5, 1984) with Higham's
+    alternating-sign safeguard (as LAPACK's condition estimators use it): a lower bound that is
+    exact or within a small factor in practice, so a result above :data:`CONDITION_LIMIT` means H
+    is at least that ill-conditioned.
+    """
+    n = H.shape[0]
+    if n == 0:  # no variables (every leg in swing): nothing to condition
+        return 1.0
+    h_norm = 0.0
+    for j in range(n):
+        column = 0.0
+        for i in range(n):
+            column += abs(H[i, j])
+        h_norm = max(h_norm, column)
+    x = np.full(n, 1.0 / n)
+    y, z, w = np.empty(n), np.empty(n), np.empty(n)
+    estimate = 0.0
+    last = -1
+    for _ in range(5):
+        _apply_inverse(M, x, w, y)
+        estimate = 0.0
+        for i in range(n):
+            estimate += abs(y[i])
+        for i in range(n):
+            x[i] = 1.0 if y[i] >= 0.0 else -1.0
+        _apply_inverse(M, x, w, z)  # H^-1 symmetric: its own transpose
+        j = 0
+        for i in range(n):
+            if abs(z[i]) > abs(z[j]):
+                j = i
+        if j == last:
+            break
+        x[:] = 0.0
+        x[j] = 1.0
+        last = j
+    for i in range(n):  # Higham's safeguard: a vector of alternating signs and growing size
+        x[i] = (-1.0) ** i * (1.0 + i / max(n - 1, 1))
+    _apply_inverse(M, x, w, y)
+    alternating = 0.0
+    for i in range(n):
+        alternating += abs(y[i])
+    estimate = max(estimate, 2.0 * alternating / (3.0 * n))
+    return h_norm * estimate
+
+
+@njit(reassociate=True)
+def condition_estimate(H: np.ndarray) -> float:
+    """The estimate of cond_1(H) that :func:`hessian_check` compares with :data:`CONDITION_LIMIT`
+    (a lower bound, usually within a factor of 2); inf when H (n, n) is not positive definite."""
+    M, positive_definite = _cholesky_inverse(H)
+    return _condition_one_norm(H, M) if positive_definite else np.inf
+
+
+@njit(reassociate=True)
+def hessian_check(H: np.ndarray) -> int:
+    """:data:`SOLVED` when H (n, n) is positive definite with cond_1(H) at most
+    :data:`CONDITION_LIMIT` (estimated), else :data:`NOT_CONVEX` or :data:`ILL_CONDITIONED`: the
+    check :func:`solve_dual_active_set` makes before it solves, for any other solver's QP."""
+    if H.shape[0] == 0:
+        return SOLVED
+    M, positive_definite = _cholesky_inverse(H)
+    if not positive_definite:
+        return NOT_CONVEX
+    if not _condition_one_norm(H, M) <= CONDITION_LIMIT:
+        return ILL_CONDITIONED
+    return SOLVED
 
 
 @njit(reassociate=True)
@@ -126,8 +218,9 @@ def solve_dual_active_set(
         max_iter: cap on active-set steps (adding or dropping one constraint each).
 
     Returns:
-        x (n,), status (:data:`SOLVED`, :data:`INFEASIBLE`, :data:`MAX_ITER` or :data:`NOT_CONVEX`;
-        x is meaningful only when solved) and the number of active-set steps.
+        x (n,), status (:data:`SOLVED`, :data:`INFEASIBLE`, :data:`MAX_ITER`, :data:`NOT_CONVEX` or
+        :data:`ILL_CONDITIONED`, the last two found before any step; x is meaningful only when
+        solved) and the number of active-set steps.
     """
     n, m = H.shape[0], C.shape[0]
     # C's nonzeros by row (the MPC's rows touch one leg-step's three forces).
@@ -178,6 +271,8 @@ def solve_sparse_rows(
     Jt, positive_definite = _cholesky_inverse(H)  # J^T: J's columns as contiguous rows
     if not positive_definite:
         return x, NOT_CONVEX, 0
+    if not _condition_one_norm(H, Jt) <= CONDITION_LIMIT:
+        return x, ILL_CONDITIONED, 0
     # Unconstrained minimum x = -J J^T g.
     jt_g = np.zeros(n)
     for j in range(n):

@@ -30,6 +30,10 @@ class QPStatus(StrEnum):
     INFEASIBLE = "infeasible"
     FAILED = "failed"
     INVALID_INPUT = "invalid_input"
+    ILL_CONDITIONED = "ill_conditioned"
+    """H's estimated condition number is above :data:`rfmpc.qp_dual.CONDITION_LIMIT`; not solved."""
+    LATE = "late"
+    """Solved, but after the MPC's time budget (:attr:`rfmpc.mpc.ConvexMPC.time_budget_s`): discarded."""
 
 
 @dataclass(frozen=True)
@@ -322,6 +326,7 @@ DUAL_ACTIVE_SET_STATUS = {
     qp_dual.INFEASIBLE: QPStatus.INFEASIBLE,
     qp_dual.MAX_ITER: QPStatus.MAX_ITER,
     qp_dual.NOT_CONVEX: QPStatus.FAILED,
+    qp_dual.ILL_CONDITIONED: QPStatus.ILL_CONDITIONED,
 }
 """:class:`QPStatus` of each status code of :mod:`rfmpc.qp_dual`."""
 

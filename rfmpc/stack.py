@@ -142,9 +142,10 @@ class JointCommand(NamedTuple):
         return self.tau_ff + self.kp * (self.q_des - q) + self.kd * (self.dq_des - dq)
 
     @staticmethod
-    def torque(tau: np.ndarray, q: np.ndarray, dq: np.ndarray) -> JointCommand:
-        """A pure torque command (kp = kd = 0) holding at the measured q, dq (12,)."""
-        return JointCommand(q, dq, _ZERO_GAINS, _ZERO_GAINS, tau)
+    def torque(tau: np.ndarray, q: np.ndarray, dq: np.ndarray, kd: np.ndarray | None = None) -> JointCommand:
+        """A torque command holding at the measured q, dq (12,): kp = 0, and kd = 0 (a pure torque
+        command) or the (12,) ``kd``, damping about the rates the command was computed from."""
+        return JointCommand(q, dq, _ZERO_GAINS, _ZERO_GAINS if kd is None else kd, tau)
 
     @staticmethod
     def damping(kd: float) -> JointCommand:
@@ -340,6 +341,14 @@ class StackConfig:
         damping_kd: joint damping of the safe command sent when a measurement or the computed
             torques are not finite [N m s/rad].
         mpc_variant: RF-MPC (the rotation matrix) or the Euler-angle baseline.
+        mpc_time_budget_s: the MPC's :attr:`rfmpc.mpc.ConvexMPC.time_budget_s` [s]: None (no budget,
+            for simulation) or, for a real-time loop, the longest an MPC update may take before
+            its solution is discarded.
+        joint_damping_kd: kd of every command [N m s/rad], about the measured rates it was computed
+            from (the drivers apply tau_ff + kd (dq_cmd - dq)). 0 gives pure torque commands. A
+            driver that runs faster than the commands arrive, or after a late one, then damps
+            the joints' change of speed since the state the command was computed from; where the
+            commands arrive every physics step (the environments) it has no effect.
     """
 
     robot: RobotParams = PANTHER
@@ -361,6 +370,8 @@ class StackConfig:
     qp_solver: str = DEFAULT_SOLVER
     damping_kd: float = 0.5
     mpc_variant: MPCVariant = MPCVariant.RFMPC
+    mpc_time_budget_s: float | None = None
+    joint_damping_kd: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "state_source", _enum(StateSource, self.state_source, "state_source"))
@@ -375,8 +386,14 @@ class StackConfig:
             )
         if not (math.isfinite(self.foothold_gain) and self.foothold_gain >= 0.0):
             raise ConfigError(f"StackConfig.foothold_gain must be >= 0, got {self.foothold_gain!r}")
-        if not (math.isfinite(self.damping_kd) and self.damping_kd >= 0.0):
-            raise ConfigError(f"StackConfig.damping_kd must be >= 0, got {self.damping_kd!r}")
+        for name in ("damping_kd", "joint_damping_kd"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"StackConfig.{name} must be >= 0, got {value!r}")
+        budget = self.mpc_time_budget_s
+        number = isinstance(budget, int | float) and not isinstance(budget, bool)
+        if budget is not None and not (number and budget > 0):
+            raise ConfigError(f"StackConfig.mpc_time_budget_s must be None or > 0 [s], got {budget!r}")
         if self.contact_detection is ContactDetection.OBSERVER and self.leg_mass is None:
             raise ConfigError("contact_detection 'observer' needs leg_mass (the knee inertia of eq. 52)")
         self.timing(1.0 / self.mpc.rate_hz)  # the MPC period is a multiple of the servo step
@@ -540,6 +557,8 @@ class LocomotionStack:
             leg_inertia(leg, config.robot, config.leg_mass) for leg in range(4)
         )  # fmt: skip
         self._safe = JointCommand.damping(config.damping_kd)
+        kd = config.joint_damping_kd
+        self._command_kd = np.full(N_JOINTS, kd) if kd > 0.0 else None
         self._estimating = config.state_source is StateSource.ESTIMATOR
         self.reset()
 
@@ -574,6 +593,7 @@ class LocomotionStack:
         mpc = (RFMPC if config.mpc_variant is MPCVariant.RFMPC else EAMPC)(
             config.mpc, config.robot, solver=config.qp_solver
         )
+        mpc.time_budget_s = config.mpc_time_budget_s
         if isinstance(config.reference, FlipSpec):
             self.controller = self._flip_controller(mpc, measurement, t0)
         else:
@@ -660,9 +680,9 @@ class LocomotionStack:
         """One servo step: estimation, contact detection, the MPC when due, leg control.
 
         Returns the joint command for the robot at ``measurement.t_s``: the stance torques of the
-        MPC forces (-J^T R^T u) and the swing servo's (eqs. 47-49) as feed-forward torques (kp = kd
-        = 0), or the damping command if a field the step reads is missing, not an array of its
-        documented shape or not finite, or the result is not finite.
+        MPC forces (-J^T R^T u) and the swing servo's (eqs. 47-49) as feed-forward torques (kp = 0,
+        kd = ``joint_damping_kd``, 0 by default), or the damping command if a field the step reads
+        is missing, not an array of its documented shape or not finite, or the result is not finite.
         """
         m = measurement
         if self._fused is not None and _fusable(m):
@@ -671,7 +691,9 @@ class LocomotionStack:
             if fused is None:
                 return self._safe
             torques, self.body = fused
-            return self._safe if torques is None else JointCommand.torque(torques, m.q, m.dq)
+            if torques is None:
+                return self._safe
+            return JointCommand.torque(torques, m.q, m.dq, self._command_kd)
         if not self._finite(m):
             return self._safe
         t = m.t_s
@@ -685,7 +707,7 @@ class LocomotionStack:
         torques = self.controller.joint_torques(t, body, m.q, m.dq, m.tau)
         if not math.isfinite(sum(torques.tolist())):
             return self._safe
-        return JointCommand.torque(torques, m.q, m.dq)
+        return JointCommand.torque(torques, m.q, m.dq, self._command_kd)
 
     def _finite(self, m: Measurement) -> bool:
         """Whether everything :meth:`step` reads from ``m`` is present, an array of its documented

@@ -9,7 +9,7 @@ import zlib
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from deploy.protocol import (
@@ -34,8 +34,8 @@ from deploy.protocol import (
     encode_state,
     newer,
 )  # fmt: skip
+from tests.fuzzing import FUZZ
 
-FUZZ = settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 SESSION = 0xC0FFEE
 
 

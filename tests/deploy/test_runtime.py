@@ -4,6 +4,9 @@ are actually sent."""
 
 from __future__ import annotations
 
+import time
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -12,6 +15,7 @@ from deploy.protocol import MODE_ACTIVE, MODE_DAMP, MSG_CMD, MSG_STATE, Accept, 
 from deploy.runtime import ControllerRuntime
 from deploy.sim_robot import FAULT_WATCHDOG, FirmwareConfig, SimRobot
 from deploy.supervisor import Fault, Mode, SafetyConfig, SafetySupervisor
+from deploy.tasks import WIRE_JOINT_DAMPING_KD, task_config
 from rfmpc.stack import JointCommand, LocomotionStack, RampSpec, preset
 
 SAFETY = SafetyConfig()
@@ -19,19 +23,27 @@ T_B = 0.001  # one STATE frame and one control tick per 1 kHz physics step here
 
 
 class Loop:
-    """A SimRobot and a ControllerRuntime in lockstep, one tick per physics step; ``sent`` records
-    (t, mode) of every CMD frame the controller sent."""
+    """A SimRobot and a ControllerRuntime in lockstep: a control tick (and a STATE frame) every
+    ``period_steps`` physics steps; ``sent`` records (t, mode) of every CMD frame the controller
+    sent. The stack is the walking trot ramping to ``vx_mps`` with ``stack_changes``, or ``config``."""
 
-    def __init__(self, vx_mps: float = 0.5, faults: tuple = (), policy=None) -> None:
+    def __init__(
+        self, vx_mps: float = 0.5, faults: tuple = (), policy=None, config=None, period_steps: int = 1,
+        **stack_changes,
+    ) -> None:  # fmt: skip
         self.robot = SimRobot(FirmwareConfig(), seed=0, faults=faults)
         self.state = self.robot.reset()
         stand = FrameDecoder(MSG_STATE).decode(self.state).frame.q
-        stack = LocomotionStack.from_config(preset("walking_trot", reference=RampSpec(vx_mps=vx_mps)))
+        if config is None:
+            config = preset("walking_trot", reference=RampSpec(vx_mps=vx_mps), **stack_changes)
         self.supervisor = SafetySupervisor(SAFETY, stand)
-        self.runtime = ControllerRuntime(stack, self.supervisor, session=77, policy=policy)
+        self.runtime = ControllerRuntime(LocomotionStack.from_config(config), self.supervisor, session=77,
+                                         policy=policy)  # fmt: skip
         self.recorder = FrameDecoder(MSG_CMD)
         self.sent: list[tuple[float, int]] = []
         self.armed = False
+        self.period_steps, self._step = period_steps, 0
+        self._pending: dict[str, list[bytes]] = {"cmd": [], "state": []}
 
     def run(
         self, seconds: float, drop_state=lambda t: False, drop_command=lambda t: False, link=None
@@ -39,26 +51,30 @@ class Loop:
         """``seconds`` of lockstep; ``link``, a LinkFaultInjector, carries the frames both ways."""
         for _ in range(round(seconds / T_B)):
             t = self.robot.t_s
-            states = [self.state] if link is None else self._through(link, "state", self.state, t)
-            for state in states if not drop_state(t) else []:
-                self.runtime.on_state(state, t)
-            self.supervisor.heartbeat(t)
-            if not self.armed:  # the operator arms as soon as the robot's state arrives
-                self.armed = self.supervisor.arm(t)
-            data = self.runtime.tick(t)
-            decoded = self.recorder.decode(data)
-            assert isinstance(decoded, Accept)
-            self.sent.append((t, decoded.frame.mode))
-            commands = [data] if link is None else self._through(link, "cmd", data, t)
+            commands = []
+            if self._step % self.period_steps == 0:
+                states = [self.state] if link is None else self._through(link, "state", self.state, t)
+                for state in states if not drop_state(t) else []:
+                    self.runtime.on_state(state, t)
+                self.supervisor.heartbeat(t)
+                if not self.armed:  # the operator arms as soon as the robot's state arrives
+                    self.armed = self.supervisor.arm(t)
+                data = self.runtime.tick(t)
+                decoded = self.recorder.decode(data)
+                assert isinstance(decoded, Accept)
+                self.sent.append((t, decoded.frame.mode))
+                commands = [data] if link is None else self._through(link, "cmd", data, t)
+            elif link is not None:  # between ticks, delayed commands still arrive when due
+                commands = self._through(link, "cmd", None, t)
             for command in commands if not drop_command(t) else []:
                 self.robot.receive(command)
+            self._step += 1
             self.state = self.robot.step()
 
-    def _through(self, link, direction: str, data: bytes, t: float) -> list[bytes]:
-        link.send(direction, data, t)
-        due = link.due(t)
-        self._pending = getattr(self, "_pending", {"cmd": [], "state": []})
-        for d, frame in due:
+    def _through(self, link, direction: str, data: bytes | None, t: float) -> list[bytes]:
+        if data is not None:
+            link.send(direction, data, t)
+        for d, frame in link.due(t):
             self._pending[d].append(frame)
         out, self._pending[direction] = self._pending[direction], []
         return out
@@ -180,3 +196,86 @@ def test_ten_percent_loss_both_ways_is_counted_exactly_and_the_trot_goes_on():
     assert loop.robot.decoder.counters["lost"] == link.counters["drop:cmd"] > 100
     assert not loop.supervisor.faults and loop.robot.damp_steps == 0
     assert np.array(loop.robot.trace)[:, 3].min() > 0.15
+
+
+def test_a_solve_past_its_deadline_is_discarded_every_tick_still_sends_and_a_run_of_them_is_a_fault(
+    monkeypatch,
+):
+    """C2: MPC updates stalled 5 ms (past the 1.5 ms budget) are discarded as LATE and the MPC's
+    fallback keeps the trot; every tick still sends its frame, a validated command. One stall more
+    than ``mpc_failures_max`` in a row is a SOLVER fault, and only damping follows."""
+    import rfmpc.locomotion
+
+    calls, real = [0], rfmpc.locomotion.periodic_tick
+    limit = SAFETY.mpc_failures_max
+    stalled = set(range(100, 100 + limit)) | set(range(200, 201 + limit))  # MPC updates, 250 Hz
+
+    def stalling_tick(*args):
+        calls[0] += 1
+        if calls[0] in stalled:
+            time.sleep(0.005)
+        return real(*args)
+
+    monkeypatch.setattr(rfmpc.locomotion, "periodic_tick", stalling_tick)
+    loop = Loop(mpc_time_budget_s=SAFETY.mpc_budget_s)
+    loop.run(1.0 + 150 * 0.004)  # the ramp, then 150 MPC updates: the first stalls are past
+    assert calls[0] > 100 + limit
+    assert loop.runtime.counters["mpc_late"] >= limit and not loop.supervisor.faults
+    assert len(loop.sent) == round((1.0 + 150 * 0.004) / T_B)  # a frame every tick
+    first_active = next(k for k, (_, mode) in enumerate(loop.sent) if mode == MODE_ACTIVE)
+    assert first_active <= 2 and all(mode == MODE_ACTIVE for _, mode in loop.sent[first_active:])
+    while not loop.supervisor.faults and calls[0] <= 210 + limit:
+        loop.run(T_B)
+    assert loop.supervisor.faults == Fault.SOLVER and calls[0] == 200 + limit  # the (limit + 1)-th stall
+    loop.run(0.1)
+    modes = [mode for _, mode in loop.sent[first_active:]]
+    fault_tick = modes.index(MODE_DAMP)
+    assert all(mode == MODE_DAMP for mode in modes[fault_tick:])
+    assert loop.trace()[:, 3].min() > 0.15  # it stood through the first stalls
+
+
+@pytest.mark.parametrize("phase", [0, 1])
+def test_states_at_half_the_tick_rate_start_the_task_on_the_newest_state_after_the_ramp(phase):
+    """A state every other tick: the first active tick after the ramp may come with no new state;
+    the stack then starts on the newest (fresh) one instead of finding no command to send."""
+    loop = Loop()
+    loop.run(2.0, drop_state=lambda t: round(t / T_B) % 2 == phase)
+    assert not loop.supervisor.faults, loop.supervisor.faults
+    assert loop.supervisor.mode is Mode.ACTIVE and loop.runtime.counters["stack_steps"] > 400
+
+
+@pytest.mark.parametrize(
+    "changes, status",
+    [({"fz_min_N": 100.0}, "infeasible"), ({"r": (1e-10, 2e-10, 1e-10)}, "ill_conditioned")],
+    ids=["C1-infeasible", "C4-ill-conditioned"],
+)
+def test_an_mpc_that_cannot_solve_sends_its_fallback_then_damping_after_the_limit(changes, status):
+    """C1 and C4 on the frames: an MPC whose every update is infeasible (a minimum normal force
+    above the maximum) or ill-conditioned (force weights 1e-9 of the preset's) is refused each
+    time; its fallback goes out as validated commands for ``mpc_failures_max`` updates, then
+    ``SOLVER`` latches and only damping follows."""
+    mpc = replace(preset("walking_trot").mpc, **changes)
+    loop = Loop(mpc=mpc)
+    loop.run(1.2)
+    limit = SAFETY.mpc_failures_max
+    assert loop.supervisor.faults == Fault.SOLVER
+    assert loop.runtime.counters[f"mpc_{status}"] == limit + 1 and not loop.runtime.counters["mpc_solved"]
+    modes = [mode for _, mode in loop.sent]
+    first_active = modes.index(MODE_ACTIVE)
+    damped = modes.index(MODE_DAMP, first_active)
+    assert all(mode == MODE_DAMP for mode in modes[damped:]) and damped > first_active + 900  # after the ramp
+
+
+def test_the_wire_trot_with_its_joint_damping_keeps_trotting_with_commands_8_ms_late():
+    """The task behind the wire (500 Hz control, ``deploy.tasks``), its commands delivered 8 ms
+    late: with :data:`deploy.tasks.WIRE_JOINT_DAMPING_KD` on the commands it trots on."""
+    config = task_config("trot", 0.5, 0.002)
+    assert config.joint_damping_kd == WIRE_JOINT_DAMPING_KD > 0.0
+    loop = Loop(config=config, period_steps=2)
+    loop.run(4.0, link=LinkFaultInjector([parse_fault("delay,ms=8,dir=cmd")], seed=0))
+    assert not loop.supervisor.faults, loop.supervisor.faults
+    trace = loop.trace()
+    late = trace[trace[:, 0] > 3.0]
+    assert abs(late[:, 4].mean() - 0.5) <= 0.1 and trace[:, 3].min() > 0.15
+    mode, command = loop.runtime.last_command
+    assert mode == MODE_ACTIVE and np.array_equal(command.kd, np.full(12, WIRE_JOINT_DAMPING_KD))

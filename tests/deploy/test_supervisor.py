@@ -8,12 +8,13 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from deploy.protocol import MODE_ACTIVE, MODE_DAMP, Header, StateFrame
 from deploy.supervisor import Fault, Mode, SafetyConfig, SafetyConfigError, SafetySupervisor
 from rfmpc.stack import JointCommand
+from tests.fuzzing import FUZZ
 
 STAND = np.tile([0.0, 0.9, -1.6], 4)
 CONFIG = SafetyConfig()
@@ -216,6 +217,7 @@ def test_a_config_that_does_not_validate_is_refused():
         {"tau_max_nm": 0.0}, {"kd_safe": -0.1}, {"ramp_s": 0.5}, {"temp_warn_c": 90.0},
         {"vbus_crit_v": 22.0}, {"dq_max_radps": math.nan}, {"q_min_rad": (0.0,) * 11},
         {"q_max_rad": (-3.0,) * 12}, {"kd_max": 0.1}, {"heartbeat_timeout_s": "0.2"}, {"tilt_max_rad": 4.0},
+        {"mpc_budget_s": 0.005}, {"mpc_failures_max": 2.5}, {"mpc_failures_max": 0},
     ):  # fmt: skip
         with pytest.raises(SafetyConfigError):
             SafetyConfig(**changes)
@@ -229,12 +231,13 @@ def test_a_config_that_does_not_validate_is_refused():
 # --- fuzzing: random event sequences ----------------------------------------------------------------
 EVENTS = st.sampled_from(
     ["state"] * 8 + ["arm"] * 3 + ["clear", "release"] * 2
-    + ["bad_state", "no_state", "estop", "nan_command", "big_command", "no_command"]
+    + ["bad_state", "no_state", "estop", "nan_command", "big_command", "no_command"] + ["mpc_unsolved"] * 2
+    + ["mpc_solved"]
 )  # fmt: skip
 """Mostly quiet ticks, so that arming, the ramp and the active state are reached between faults."""
 
 
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@FUZZ
 @given(st.lists(st.tuples(EVENTS, st.sampled_from([T_C, 0.5])), min_size=1, max_size=60))
 def test_fuzz_after_any_fault_only_damping_until_an_explicit_rearm_and_the_ramp(events):
     sup = SafetySupervisor(CONFIG, STAND)
@@ -252,6 +255,8 @@ def test_fuzz_after_any_fault_only_damping_until_an_explicit_rearm_and_the_ramp(
             cleared_since_fault = sup.clear_faults(t) or cleared_since_fault
         elif event == "arm" and sup.arm(t) and armed_at is None:
             armed_at = t
+        elif event.startswith("mpc_"):
+            sup.mpc_update(event == "mpc_solved")
         desired = {
             "nan_command": wanted(tau_ff=np.full(12, math.nan)), "big_command": wanted(tau=30.0),
             "no_command": None,
@@ -286,3 +291,24 @@ def test_a_stalled_loop_and_a_long_round_trip_latch_while_armed():
         assert not sup.faults
         report(sup)
         assert sup.faults == fault and is_damping(sup.command(t, wanted())) and sup.mode is Mode.DISARMED
+
+
+def test_unsolved_mpc_updates_are_held_up_to_the_limit_and_one_more_in_a_row_is_a_solver_fault():
+    """C1, C2, C4 as the supervisor sees them: the MPC's fallback covers ``mpc_failures_max``
+    unsolved updates in a row; a solved one resets the count; one more is damping, latched."""
+    limit = CONFIG.mpc_failures_max
+    sup = SafetySupervisor(CONFIG, STAND)
+    for _ in range(2 * limit):  # disarmed: counted, no fault
+        sup.mpc_update(False)
+    assert not sup.faults and sup.counters["mpc_unsolved"] == 2 * limit
+    sup, t = armed()
+    for _ in range(3):
+        for _ in range(limit):
+            sup.mpc_update(False)
+        sup.mpc_update(True)
+    assert not sup.faults and not is_damping(sup.command(t, wanted()))
+    for _ in range(limit):
+        sup.mpc_update(False)
+    assert not sup.faults
+    sup.mpc_update(False)
+    assert sup.faults == Fault.SOLVER and is_damping(sup.command(t, wanted())) and sup.mode is Mode.DISARMED

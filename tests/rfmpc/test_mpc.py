@@ -1,5 +1,6 @@
 """RF-MPC end to end on the SRB model: standing, pose tracking, constraints, failure handling."""
 
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -13,7 +14,7 @@ from rfmpc.mpc import RFMPC
 from rfmpc.qp_sparse import first_step_forces, sparse_qp_at_operating_point
 from rfmpc.reference import pose_reference
 from rfmpc.robot import GRAVITY_MPS2, PANTHER
-from rfmpc.solvers import QpsolversSolver, QPStatus
+from rfmpc.solvers import QpsolversSolver, QPStatus, make_solver
 from rfmpc.srb import BodyState, rk4_step
 
 FEET = PANTHER.nominal_feet_world()
@@ -250,3 +251,57 @@ def test_a_problem_that_overflows_is_reported_failed_and_leaves_u_op(solver):
     result = mpc.update(BodyState.standing(PANTHER), PANTHER.nominal_feet_world(), reference)
     assert not result.ok and np.isfinite(result.forces_world).all()
     np.testing.assert_array_equal(mpc.u_op, before)
+
+
+def _pose_problem(config):
+    reference = pose_reference([0, 0, 0.25], so3.rot_y(0.1), all_stance(config), PANTHER)
+    return BodyState.standing(PANTHER), FEET, reference
+
+
+@pytest.mark.parametrize("solver", ["dual-active-set", "proxsuite", "daqp"])
+def test_an_ill_conditioned_hessian_is_flagged_before_the_solve_and_leaves_u_op(solver):
+    """Force weights 1e-9 of Table II's give cond(H) of about 1e13: refused, the fallback held."""
+    config = replace(SIM_POSE, r=tuple(1e-9 * r for r in SIM_POSE.r))
+    mpc = RFMPC(config, solver=solver)
+    u_op = np.array([[0.0, 0.0, 12.0], [0.0, 0.0, 14.0], [0.0, 0.0, 13.0], [0.0, 0.0, 15.0]])
+    mpc.reset(u_op)
+    result = mpc.update(*_pose_problem(config))
+    assert result.status is QPStatus.ILL_CONDITIONED and not result.ok
+    np.testing.assert_array_equal(mpc.u_op, u_op)
+    np.testing.assert_array_equal(result.forces_world, u_op)  # all legs in stance: u_op held
+    well_posed = RFMPC(SIM_POSE, solver=solver)
+    assert well_posed.update(*_pose_problem(SIM_POSE)).ok
+
+
+class _SlowSolver:
+    """A solver that takes ``delay_s`` longer than proxsuite (an injected stall)."""
+
+    name = "slow"
+
+    def __init__(self, delay_s: float) -> None:
+        self.delay_s, self._inner = delay_s, make_solver("proxsuite")
+
+    def solve(self, qp):
+        time.sleep(self.delay_s)
+        return self._inner.solve(qp)
+
+
+def test_a_solution_found_after_the_time_budget_is_discarded_and_leaves_u_op():
+    slow = RFMPC(SIM_POSE, solver=_SlowSolver(0.005))
+    slow.time_budget_s = 0.002
+    before = slow.u_op
+    late = slow.update(*_pose_problem(SIM_POSE))
+    assert late.status is QPStatus.LATE and late.total_time_s > 0.005
+    np.testing.assert_array_equal(slow.u_op, before)
+    np.testing.assert_array_equal(late.forces_world, before)
+    slow.time_budget_s = None  # no budget: the same slow solve counts
+    assert slow.update(*_pose_problem(SIM_POSE)).ok and not np.array_equal(slow.u_op, before)
+    fused = RFMPC(SIM_POSE)  # one compiled call: its own time is compared
+    assert fused.fused
+    fused.time_budget_s = 1e-9
+    before = fused.u_op
+    result = fused.update(*_pose_problem(SIM_POSE))
+    assert result.status is QPStatus.LATE
+    np.testing.assert_array_equal(fused.u_op, before)
+    fused.time_budget_s = 1.0
+    assert fused.update(*_pose_problem(SIM_POSE)).ok

@@ -9,7 +9,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from rfmpc.config import SIM_TROT_WALK
@@ -18,6 +18,7 @@ from rfmpc.reference import pose_reference
 from rfmpc.robot import PANTHER
 from rfmpc.solvers import QPStatus
 from rfmpc.srb import BodyState
+from tests.fuzzing import FUZZ
 
 N = SIM_TROT_WALK.horizon
 FEET = PANTHER.nominal_feet_world()
@@ -48,7 +49,7 @@ def states(draw):
     return BodyState(*fields)
 
 
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@FUZZ
 @given(
     state=states(),
     contact=st.lists(st.lists(st.booleans(), min_size=4, max_size=4), min_size=N, max_size=N).map(np.array),

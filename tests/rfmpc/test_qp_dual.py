@@ -122,3 +122,35 @@ def test_make_solver_builds_it_and_checks_its_option():
 def _condensed(H, g, C, lower, upper):
     n = H.shape[0]
     return CondensedQP(H, g, C, lower, upper, np.arange(n), np.zeros((0, n)), np.zeros(0), n // 3)
+
+
+def test_the_condition_estimate_is_close_below_the_true_one_and_flags_ill_conditioned_problems():
+    rng = np.random.default_rng(5)
+    n = 30
+    rotation, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    for exponent in (0, 4, 8, 10, 13, 14):
+        H = rotation @ np.diag(np.logspace(0, exponent, n)) @ rotation.T
+        H = 0.5 * (H + H.T)
+        exact = np.linalg.cond(H, 1)
+        estimate = qp_dual.condition_estimate(H)
+        if exponent <= 10:
+            assert exact / 3.0 <= estimate <= exact * (1.0 + 1e-6)
+            assert qp_dual.hessian_check(H) == qp_dual.SOLVED
+        else:  # flagged, and nothing is solved: no step is taken
+            assert qp_dual.hessian_check(H) in (qp_dual.ILL_CONDITIONED, qp_dual.NOT_CONVEX)
+            _, status, steps = solve(H, np.ones(n), np.eye(n), -np.ones(n), np.ones(n))
+            assert status in (qp_dual.ILL_CONDITIONED, qp_dual.NOT_CONVEX) and steps == 0
+    singular = np.diag([1.0, 1.0, 0.0])
+    assert qp_dual.hessian_check(singular) == qp_dual.NOT_CONVEX
+    assert qp_dual.condition_estimate(singular) == np.inf
+    ill = np.diag([1.0, 1e-13])
+    assert qp_dual.hessian_check(ill) == qp_dual.ILL_CONDITIONED
+    output = DualActiveSetSolver().solve(_condensed(ill, np.zeros(2), np.eye(2), -np.ones(2), np.ones(2)))
+    assert output.status is QPStatus.ILL_CONDITIONED and output.x is None
+
+
+def test_a_problem_without_variables_is_solved_and_well_conditioned():
+    empty = np.zeros((0, 0))
+    assert qp_dual.hessian_check(empty) == qp_dual.SOLVED and qp_dual.condition_estimate(empty) == 1.0
+    x, status, steps = solve(empty, np.zeros(0), np.zeros((0, 0)), np.zeros(0), np.zeros(0))
+    assert status == qp_dual.SOLVED and x.shape == (0,) and steps == 0

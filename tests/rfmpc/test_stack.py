@@ -149,6 +149,13 @@ def test_a_standing_robot_gets_symmetric_pushing_forces_finite_torques_and_no_pd
     forces = stack.last_command.mpc.forces_world
     assert (forces[:, 2] > 1.0).all()  # every foot pushes (33 N in all at this first tick, measured)
     np.testing.assert_allclose(forces[[0, 2], 2], forces[[1, 3], 2], atol=1e-6)  # left-right mirror
+    for motion in ("pose", "walking_trot"):  # the Python servo step and the fused one
+        damped = LocomotionStack.from_config(preset(motion, joint_damping_kd=0.05))
+        damped.reset(standing_measurement())
+        m = standing_measurement(dq=np.linspace(-1.0, 1.0, 12))
+        with_kd = damped.step(m)
+        assert not with_kd.kp.any() and (with_kd.kd == 0.05).all()
+        np.testing.assert_array_equal(with_kd.dq_des, m.dq)  # damping about the measured rates
 
 
 @pytest.mark.parametrize(
@@ -238,6 +245,13 @@ def test_configuration_errors_are_clear():
         RampSpec(vx_mps=np.nan)
     with pytest.raises(ConfigError, match="preset"):
         preset("pose", not_a_field=1)
+    for budget in (0.0, -1.0, np.nan, "1 ms", True):
+        with pytest.raises(ConfigError, match="mpc_time_budget_s"):
+            StackConfig(mpc_time_budget_s=budget)
+    assert StackConfig(mpc_time_budget_s=0.0015).mpc_time_budget_s == 0.0015
+    for kd in (-0.1, np.inf):
+        with pytest.raises(ConfigError, match="joint_damping_kd"):
+            StackConfig(joint_damping_kd=kd)
 
 
 def test_inputs_retime_the_gait_only_after_the_start_up_stance_and_shift_the_command():
