@@ -221,7 +221,7 @@ def _run(args, parser) -> int:
     if args.log is not None:
         from deploy.log import FlightLog
 
-        log = FlightLog(args.log / "flight.mcap")
+        log = FlightLog(args.log / "flight.mcap", lossless=args.lockstep)
     stop = _EstopOnSignal(supervisor, round(0.1 * args.rate_hz))
     realtime = apply_realtime(args.fifo, args.cpu, args.mlockall, args.gc_freeze)
     with UdpEndpoint(args.bind, args.robot) as endpoint:

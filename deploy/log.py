@@ -68,12 +68,14 @@ class FlightLog:
 
     Args:
         path: the file to write (its folder is made).
+        lossless: wait for the child instead of dropping a record (for lockstep runs, which have
+            no deadline to keep and must log every frame).
 
     Attributes:
         dropped: records not written because the pipe was full.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, lossless: bool = False) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         context = multiprocessing.get_context("spawn")
@@ -83,7 +85,7 @@ class FlightLog:
         reader.close()
         self._pipe = writer
         self._fd = writer.fileno()
-        os.set_blocking(self._fd, False)
+        os.set_blocking(self._fd, lossless)
         try:  # room for about a second of records while the child is busy (Linux: F_SETPIPE_SZ)
             fcntl.fcntl(self._fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
         except OSError:
