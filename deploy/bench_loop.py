@@ -3,7 +3,9 @@ robot on loopback, with and without ``gc.freeze()`` and SCHED_FIFO.
 
 Each configuration starts ``deploy sim-robot`` in its own process and runs the walking trot (armed,
 0.5 m/s) in this one for ``seconds``, then prints the period error, the compute time per stage
-and the deadline misses (period > 1.3 T) as a table. SCHED_FIFO needs CAP_SYS_NICE; without it
+and the deadline misses (period > 1.3 T) as a table, with the steps that ran past the step
+deadline (:attr:`deploy.supervisor.SafetyConfig.step_deadline_s`, the deadline thread of
+:mod:`deploy.controller_loop` on, as in ``deploy run``). SCHED_FIFO needs CAP_SYS_NICE; without it
 that row says so.
 """
 
@@ -50,12 +52,13 @@ def _one(seconds: float, period_s: float, realtime: dict, folder: Path) -> dict:
         stack.reset(standing_measurement(0.0))
         for k in range(1, 8):
             stack.step(standing_measurement(k * period_s))
-        runtime = ControllerRuntime(stack, SafetySupervisor(SafetyConfig(), standing_measurement(0.0).q), 1)
+        safety = SafetyConfig()
+        runtime = ControllerRuntime(stack, SafetySupervisor(safety, standing_measurement(0.0).q), 1)
         got = apply_realtime(**realtime)
         with UdpEndpoint(("127.0.0.1", ctrl_port), ("127.0.0.1", robot_port)) as endpoint:
-            report = run_controller(
-                runtime, endpoint, ControllerLoopSettings(period_s, seconds + 1.0, arm=True)
-            )
+            settings = ControllerLoopSettings(period_s, seconds + 1.0, arm=True,
+                                              step_deadline_s=safety.step_deadline_s)  # fmt: skip
+            report = run_controller(runtime, endpoint, settings)
     finally:
         robot.wait(timeout=seconds + 60)
     if realtime.get("freeze_gc"):
@@ -69,6 +72,7 @@ def _one(seconds: float, period_s: float, realtime: dict, folder: Path) -> dict:
         stages[name] = summary([ns for ns, m in zip(stack, report.mpc_tick, strict=True) if ns and m == mpc])
     return {"realtime": got, "period_error": summary(report.period_error_ns, period_ns),
             "compute": summary(report.compute_ns), "faults": repr(runtime.supervisor.faults),
+            "overdue_frames": report.overdue_frames, "late_steps": runtime.counters["late_steps"],
             "stages": stages}  # fmt: skip
 
 
@@ -90,7 +94,8 @@ def bench_loop(seconds: float, period_s: float, out_dir: Path | None = None) -> 
                 continue
             print(f"{name:26s} {what:20s} {f['p50_us']:8.0f} {f['p99_us']:8.0f} {f['p99.9_us']:8.0f} "
                   f"{f['max_us']:8.0f} {f.get('misses', ''):>7}")  # fmt: skip
-        print(f"{name:26s} settings: {r['realtime'] or 'none'}; faults at the end: {r['faults']}")
+        late = f"steps past the deadline: {r['late_steps']} ({r['overdue_frames']} frames of the last one)"
+        print(f"{name:26s} settings: {r['realtime'] or 'none'}; {late}; faults at the end: {r['faults']}")
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "bench_loop.json").write_text(json.dumps(results, indent=1) + "\n")

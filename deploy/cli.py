@@ -206,6 +206,10 @@ def _run(args, parser) -> int:
         stack = LocomotionStack.from_config(task_config(args.task, args.speed, 1.0 / args.rate_hz, budget))
     except (SafetyConfigError, CalibrationError, ConfigError) as error:
         parser.error(str(error))
+    deadline = None if args.lockstep else safety.step_deadline_s
+    if deadline is not None and deadline >= 1.0 / args.rate_hz:
+        parser.error(f"--rate-hz: the safety config's step_deadline_s ({deadline:g} s) must be shorter "
+                     f"than the control period ({1.0 / args.rate_hz:g} s)")  # fmt: skip
     session = int.from_bytes(os.urandom(4), "little") if args.session is None else args.session
     if not 0 <= session < 1 << 32:
         parser.error(f"--session must be a u32, got {session}")
@@ -216,7 +220,7 @@ def _run(args, parser) -> int:
     supervisor = SafetySupervisor(safety, standing_measurement(0.0).q)
     runtime = ControllerRuntime(stack, supervisor, session, friction=friction, policy=policy)
     settings = ControllerLoopSettings(period_s=1.0 / args.rate_hz, seconds=args.seconds, arm=args.arm,
-                                      lockstep=args.lockstep)  # fmt: skip
+                                      lockstep=args.lockstep, step_deadline_s=deadline)  # fmt: skip
     log = None
     if args.log is not None:
         from deploy.log import FlightLog
@@ -237,6 +241,7 @@ def _run(args, parser) -> int:
         "arm_refusal": report.arm_refusal, "mode": supervisor.mode.name, "faults": repr(supervisor.faults),
         "state_frames": runtime.decoder.counters, "runtime": dict(runtime.counters),
         "gate": dict(supervisor.counters), "realtime": realtime, "skipped": report.skipped_deadlines,
+        "overdue_frames": report.overdue_frames, "deadline_errors": report.deadline_errors,
         "period_error": summary(report.period_error_ns, period_ns), "compute": summary(report.compute_ns),
         "stages": {name: summary(values) for name, values in report.stage_ns.items()},
         "round_trip": summary([1e9 * rtt for rtt in runtime.round_trips_s]),

@@ -44,6 +44,11 @@ class PeriodicTimer:
         self._deadline: int | None = None
         self.skipped = self.late = 0
 
+    @property
+    def deadline_ns(self) -> int | None:
+        """The latest deadline waited for (``time.monotonic_ns``); None before the first wait."""
+        return self._deadline
+
     def wait(self) -> int:
         """Sleep to the next deadline; returns how late it woke [ns] (the period error)."""
         now = time.monotonic_ns()

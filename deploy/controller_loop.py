@@ -12,14 +12,21 @@
    until ``arm_timeout_s`` and then reported;
 4. the runtime's tick makes the CMD frame, which is sent (and logged).
 
-In ``lockstep`` the loop does not follow the wall clock: each tick waits for the next STATE frame
-(up to ``lockstep_timeout_s``, ``first_state_wait_s`` for the first; a wait that long ends the
-run) and the controller's clock advances one period per tick, so a run against a lockstep robot
-is repeatable.
+Free-running with a ``step_deadline_s``, a second thread (:class:`DeadlineSender`) wakes once per
+period, ``step_deadline_s`` after each tick's time on the timer's grid: while a stack step that
+began at least ``step_deadline_s`` ago still runs, it sends the runtime's overdue frame (the
+last command; see :mod:`deploy.runtime`), after reading the STATE frames that arrived, so that
+the supervisor's checks go on. So a frame leaves every period even while a step overruns, the
+first within ``step_deadline_s`` + T of the step's start. For the run, Python's
+thread switch interval is :data:`SWITCH_INTERVAL_S`, so that this thread gets the interpreter
+within that interval even while the step runs Python code.
 """
 
 from __future__ import annotations
 
+import contextlib
+import sys
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -27,6 +34,9 @@ from deploy.clock import PeriodicTimer
 from deploy.protocol import Accept
 from deploy.runtime import ControllerRuntime
 from deploy.transport import UdpEndpoint
+
+SWITCH_INTERVAL_S = 0.0002
+"""Python's thread switch interval during a run with a deadline thread [s]."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +52,10 @@ class ControllerLoopSettings:
         lockstep: tick on each STATE frame, on a clock that advances one period per tick.
         lockstep_timeout_s: in lockstep, the longest wait for a STATE frame [s of wall time].
         first_state_wait_s: in lockstep, the longest wait for the robot's first state [s].
+        step_deadline_s: free-running, how long a stack step may run before the deadline thread
+            sends the last command in its place [s], below ``period_s``
+            (:attr:`deploy.supervisor.SafetyConfig.step_deadline_s`); None: no deadline thread,
+            every frame waits for its tick's step.
     """
 
     period_s: float = 0.002
@@ -52,6 +66,12 @@ class ControllerLoopSettings:
     lockstep: bool = False
     lockstep_timeout_s: float = 1.0
     first_state_wait_s: float = 120.0
+    step_deadline_s: float | None = None
+
+    def __post_init__(self) -> None:
+        deadline = self.step_deadline_s
+        if deadline is not None and not (isinstance(deadline, int | float) and 0 < deadline < self.period_s):
+            raise ValueError(f"step_deadline_s must be None or in (0, period_s) s, got {deadline!r}")
 
 
 @dataclass
@@ -67,6 +87,8 @@ class ControllerLoopReport:
         stage_ns: per tick and stage (``receive``, ``stack``, ``gate``, ``encode``, ``send``) [ns].
         mpc_tick: per tick, whether the stack solved a new MPC in it.
         skipped_deadlines: deadlines the timer skipped after stalls.
+        overdue_frames: frames the deadline thread sent for steps past their deadline.
+        deadline_errors: exceptions in the deadline thread (each counted, the thread goes on).
     """
 
     ticks: int = 0
@@ -79,6 +101,18 @@ class ControllerLoopReport:
     )
     mpc_tick: list[bool] = field(default_factory=list)
     skipped_deadlines: int = 0
+    overdue_frames: int = 0
+    deadline_errors: int = 0
+
+
+@dataclass
+class _Carried:
+    """What the loop carries from tick to tick: accepted fault-free states in a row, and the
+    supervisor state and MPC result last logged."""
+
+    good_states: int = 0
+    logged_mode: tuple | None = None
+    logged_mpc: object = None
 
 
 def run_controller(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: ControllerLoopSettings,
@@ -93,53 +127,135 @@ def run_controller(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: 
         should_stop: polled every tick (e.g. set by a signal handler).
         announce: called with a line for the operator when the supervisor arms or refuses to.
     """
-    report, sup = ControllerLoopReport(), runtime.supervisor
+    threaded = settings.step_deadline_s is not None and not settings.lockstep
+    with _switch_interval(SWITCH_INTERVAL_S) if threaded else contextlib.nullcontext():
+        return _run(runtime, endpoint, settings, log, should_stop, announce)
+
+
+class DeadlineSender:
+    """A thread that sends a runtime's overdue frames (:meth:`deploy.runtime.ControllerRuntime.overdue`,
+    for steps running ``deadline_s`` or longer), waking ``deadline_s`` after each point of a grid of
+    period ``period_s`` from ``grid_ns`` (``time.monotonic_ns``); the run's times count from
+    ``t_start_ns``.
+
+    Attributes:
+        sent: overdue frames sent.
+        errors: exceptions caught (the thread goes on; the loop reports them).
+    """
+
+    def __init__(self, runtime: ControllerRuntime, endpoint: UdpEndpoint, period_s: float, deadline_s: float,
+                 grid_ns: int, t_start_ns: int, log=None) -> None:  # fmt: skip
+        self.runtime, self.endpoint, self.log = runtime, endpoint, log
+        self.period_s, self.deadline_s = period_s, deadline_s
+        self.first_wake_ns = grid_ns + round(deadline_s * 1e9)
+        self.t_start_ns = t_start_ns
+        self.sent = self.errors = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="rfmpc-deadline", daemon=True)
+
+    def __enter__(self) -> DeadlineSender:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _received(self, data: bytes, result) -> None:
+        if self.log is not None:
+            self.log.state(time.monotonic_ns(), data, result)
+
+    def _run(self) -> None:
+        timer = PeriodicTimer(self.period_s)
+        self._stop.wait(max(self.first_wake_ns - time.monotonic_ns(), 0) * 1e-9)
+        previous = time.monotonic_ns()
+        while not self._stop.is_set():
+            timer.wait()  # the grid from the first deadline on
+            try:
+                now = time.monotonic_ns()
+                t, period = (now - self.t_start_ns) * 1e-9, (now - previous) * 1e-9
+                receive = self.endpoint.receive_all
+                data = self.runtime.overdue(t, period, self.deadline_s, receive, self._received)
+                previous = now
+                if data is not None:
+                    self.endpoint.send(data)
+                    self.sent += 1
+                    if self.log is not None:
+                        self.log.command(time.monotonic_ns(), data)
+            except Exception:  # counted and reported; the loop's own frames go on
+                self.errors += 1
+
+
+@contextlib.contextmanager
+def _switch_interval(seconds: float):
+    previous = sys.getswitchinterval()
+    sys.setswitchinterval(seconds)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(previous)
+
+
+def _run(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: ControllerLoopSettings, log,
+         should_stop, announce) -> ControllerLoopReport:  # fmt: skip
+    report, carried = ControllerLoopReport(), _Carried()
     timer = PeriodicTimer(settings.period_s)
-    n_ticks = round(settings.seconds / settings.period_s)
-    t_start = time.monotonic_ns()
-    good_states, mode_seen, previous_woke = 0, None, t_start
-    last_mpc = None
-    for k in range(n_ticks):
-        if should_stop():
-            break
-        if settings.lockstep:
-            first = not runtime.decoder.counters["accepted"]
-            if not endpoint.wait(settings.first_state_wait_s if first else settings.lockstep_timeout_s):
-                break  # no lockstep robot, or it stopped
-            woke = time.monotonic_ns()
-            t = k * settings.period_s
-        else:
-            if k:
-                report.period_error_ns.append(timer.wait())
+    t_start = previous_woke = time.monotonic_ns()
+    sender = None
+    try:
+        for k in range(round(settings.seconds / settings.period_s)):
+            if should_stop():
+                break
+            if settings.lockstep:
+                first = not runtime.decoder.counters["accepted"]
+                if not endpoint.wait(settings.first_state_wait_s if first else settings.lockstep_timeout_s):
+                    break  # no lockstep robot, or it stopped
+                woke, t = time.monotonic_ns(), k * settings.period_s
             else:
-                timer.wait()
-            woke = time.monotonic_ns()
-            t = (woke - t_start) * 1e-9
-            if k:
-                sup.loop_period((woke - previous_woke) * 1e-9)
-            previous_woke = woke
-        for data in endpoint.receive_all():
-            result = runtime.on_state(data, t)
-            good_states = good_states + 1 if isinstance(result, Accept) and not sup.faults else 0
-            if log is not None:
-                log.state(woke, data, result)
-        received = time.monotonic_ns()
-        sup.heartbeat(t)
-        if settings.arm and report.armed_at_s is None and report.arm_refusal is None:
-            _try_arm(runtime, settings, good_states, t, report)
-            if announce is not None and report.armed_at_s is not None:
-                announce(f"armed at {t:.3f} s: ramping to the stand for {sup.config.ramp_s:g} s")
-            elif announce is not None and report.arm_refusal is not None:
-                announce(f"not armed: {report.arm_refusal}")
-        data = runtime.tick(t)
-        computed = time.monotonic_ns()
-        endpoint.send(data)
-        sent = time.monotonic_ns()
-        _record(report, runtime, woke, received, computed, sent)
-        if log is not None:
-            mode_seen, last_mpc = _log_tick(log, runtime, sent, data, mode_seen, last_mpc)
+                error = timer.wait()
+                woke = time.monotonic_ns()
+                t = (woke - t_start) * 1e-9
+                if k:
+                    report.period_error_ns.append(error)
+                    runtime.supervisor.loop_period((woke - previous_woke) * 1e-9)
+                elif settings.step_deadline_s is not None:
+                    sender = DeadlineSender(runtime, endpoint, settings.period_s, settings.step_deadline_s,
+                                            timer.deadline_ns, t_start, log).__enter__()  # fmt: skip
+                previous_woke = woke
+            _tick(runtime, endpoint, settings, log, announce, report, carried, woke, t)
+    finally:
+        if sender is not None:
+            sender.__exit__(None, None, None)
+            report.overdue_frames, report.deadline_errors = sender.sent, sender.errors
     report.skipped_deadlines = timer.skipped
     return report
+
+
+def _tick(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: ControllerLoopSettings, log, announce,
+          report: ControllerLoopReport, carried: _Carried, woke: int, t: float) -> None:  # fmt: skip
+    """One tick of the loop (steps 1-4 of the module docstring), woken at ``woke`` [ns], at ``t`` [s]."""
+    sup = runtime.supervisor
+    for data in endpoint.receive_all():
+        result = runtime.on_state(data, t)
+        carried.good_states = carried.good_states + 1 if isinstance(result, Accept) and not sup.faults else 0
+        if log is not None:
+            log.state(woke, data, result)
+    received = time.monotonic_ns()
+    sup.heartbeat(t)
+    if settings.arm and report.armed_at_s is None and report.arm_refusal is None:
+        _try_arm(runtime, settings, carried.good_states, t, report)
+        if announce is not None and report.armed_at_s is not None:
+            announce(f"armed at {t:.3f} s: ramping to the stand for {sup.config.ramp_s:g} s")
+        elif announce is not None and report.arm_refusal is not None:
+            announce(f"not armed: {report.arm_refusal}")
+    data = runtime.tick(t)  # None: the deadline thread sent this tick's frame
+    computed = time.monotonic_ns()
+    if data is not None:
+        endpoint.send(data)
+    sent = time.monotonic_ns()
+    _record(report, runtime, woke, received, computed, sent)
+    if log is not None:
+        _log_tick(log, runtime, sent, data, carried)
 
 
 def _try_arm(runtime: ControllerRuntime, settings: ControllerLoopSettings, good_states: int, t: float,
@@ -166,16 +282,17 @@ def _record(report: ControllerLoopReport, runtime: ControllerRuntime, woke: int,
     report.mpc_tick.append(runtime.stepped and runtime.mpc_solved)
 
 
-def _log_tick(log, runtime: ControllerRuntime, t_ns: int, data: bytes, mode_seen, last_mpc):
+def _log_tick(log, runtime: ControllerRuntime, t_ns: int, data: bytes | None, carried: _Carried) -> None:
     sup = runtime.supervisor
-    log.command(t_ns, data)
+    if data is not None:
+        log.command(t_ns, data)
     if runtime.stepped:
         log.estimate(t_ns, runtime.stack.body)
     command = runtime.stack.last_command if runtime.stepped else None
-    if command is not None and command.mpc is not last_mpc:
-        last_mpc = command.mpc
+    if command is not None and command.mpc is not carried.logged_mpc:
+        carried.logged_mpc = command.mpc
         log.mpc(t_ns, command.mpc.forces_world)
     seen = (sup.mode, int(sup.faults))
-    if seen != mode_seen:
+    if seen != carried.logged_mode:
+        carried.logged_mode = seen
         log.supervisor(t_ns, sup.mode.name, [f.name for f in type(sup.faults) if f & sup.faults])
-    return seen, last_mpc

@@ -16,11 +16,23 @@ tick. A tick:
 4. encodes it (the encoder's finite check sits behind the gate's, so nothing non-finite reaches
    ``struct.pack``).
 
+The stack steps in the calling thread, so lockstep runs are repeatable. A free-running loop also
+runs a deadline thread (:class:`deploy.controller_loop.DeadlineSender`), which calls
+:meth:`ControllerRuntime.overdue` once per period: once a step has run for longer than its
+deadline, it gets a frame with the last command the stack made (validated by the gate, as every
+frame) and sends it; it does so every period until the step ends. The stack's compiled kernels
+release the GIL, so a slow solve does not hold that thread up. The late step's command is then
+discarded (:meth:`ControllerRuntime.tick` returns None), and its MPC result counts as unsolved
+(as LATE if it had solved); the next tick steps on the newest states. A step still running
+``mpc_failures_max`` MPC periods after its tick is a controller fault. The first step after
+arming, which starts the stack over (about 2 ms here), is exempt.
+
 Times are the controller's monotonic clock [s].
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import Counter
 
@@ -38,6 +50,7 @@ from deploy.protocol import (
     encode_command,
 )
 from deploy.supervisor import Mode, SafetySupervisor
+from rfmpc.solvers import QPStatus
 from rfmpc.stack import JointCommand, LocomotionStack, Measurement
 
 MAX_CATCH_UP = 4
@@ -62,8 +75,10 @@ class ControllerRuntime:
 
     Attributes:
         decoder: the STATE decoder, with its counters.
-        counters: ``ticks``, ``stack_steps``, ``controller_errors``, ``encode_errors`` and one per
-            MPC outcome (``mpc_solved``, ``mpc_late``, ... of :class:`rfmpc.solvers.QPStatus`).
+        counters: ``ticks``, ``stack_steps``, ``controller_errors``, ``encode_errors``,
+            ``late_steps`` (steps past their deadline), ``held_frames`` (frames of
+            :meth:`overdue`) and one per MPC outcome (``mpc_solved``, ``mpc_late``,
+            ... of :class:`rfmpc.solvers.QPStatus`).
         last_command: the (mode, :class:`rfmpc.stack.JointCommand`) of the latest tick.
         stage_ns: the latest tick's compute time per stage [ns]: ``stack`` (0 when it did not
             step), ``gate`` (the supervisor) and ``encode``.
@@ -79,6 +94,10 @@ class ControllerRuntime:
     ) -> None:
         self.stack, self.supervisor, self.session = stack, supervisor, session
         self.friction, self.policy = friction, policy
+        self._lock = threading.Lock()  # all but the stack's step, against :meth:`overdue`'s thread
+        self._stepping_since: float | None = None  # the running step's tick [s]
+        self._step_start_ns = 0  # when it began (time.monotonic_ns)
+        self._overdue = False  # the running step's tick frame went out from :meth:`overdue`
         self.stage_ns = {"stack": 0, "gate": 0, "encode": 0}
         self.stepped = self.mpc_solved = False
         self._sent_at: dict[int, float] = {}  # CMD seq -> when its tick ran [s]
@@ -97,6 +116,10 @@ class ControllerRuntime:
 
     def on_state(self, data, t_s: float) -> Accept | object:
         """A received datagram at ``t_s``: decoded, checked and, if accepted, shown to the supervisor."""
+        with self._lock:
+            return self._on_state(data, t_s)
+
+    def _on_state(self, data, t_s: float) -> Accept | object:
         result = self.decoder.decode(data)
         if isinstance(result, Accept):
             self._state, self._state_t = result.frame, t_s
@@ -119,59 +142,142 @@ class ControllerRuntime:
         t = self._t0 + ((s.robot_tick - self._tick0) % (1 << 32)) * self.supervisor.config.robot_tick_s
         return Measurement(t, s.q, s.dq, s.quat_wxyz, s.gyro, s.acc, s.tau_est)
 
-    def _desired(self, t_s: float) -> JointCommand | None:
-        """The stack's command on the newest state, or the last one while no newer state came
-        (None: not active). States that arrived together each get a stack step, oldest first, so
-        that the estimator sees every sample."""
-        sup = self.supervisor
-        if sup.mode is not Mode.ACTIVE:  # active after the tick's watchdogs: the state is fresh
+    def _plan(self) -> tuple[list[Measurement], bool] | None:
+        """The states to step the stack through now and whether the first starts it over; None:
+        no step (not active, or no new state). States that arrived together each get a step,
+        oldest first, so that the estimator sees every sample."""
+        if self.supervisor.mode is not Mode.ACTIVE:  # active after the tick's watchdogs: the state is fresh
             # The newest state waits for the first active tick, which may come with no new arrival.
             self._started, self._unstepped, self._last_desired = False, self._unstepped[-1:], None
             return None
         if not self._unstepped:  # no new state since the last step: hold its command
-            return self._last_desired
+            return None
         states, self._unstepped = self._unstepped if self._started else self._unstepped[-1:], []
-        try:
-            for state in states:
-                m = self._measurement(state)
-                if not self._started:
-                    self.stack.reset(m)
-                    self._started = True
-                    if self.policy is not None:
-                        self.policy.reset()
+        measurements = [self._measurement(state) for state in states]
+        reset, self._started = not self._started, True
+        return measurements, reset
+
+    def _hold_limit_s(self) -> float:
+        """How long a late step may run before it is a controller fault [s]: ``mpc_failures_max``
+        MPC periods, what the MPC's own fallback may cover."""
+        config = self.supervisor.config
+        return config.mpc_failures_max * config.control_period_s
+
+    def _step_stack(self, measurements: list[Measurement], reset: bool) -> tuple[JointCommand, int]:
+        """The stack stepped through ``measurements`` (oldest first; started over on the first if
+        ``reset``): (its last command, friction compensation added; the steps taken)."""
+        for m in measurements:
+            if reset:
+                self.stack.reset(m)
+                reset = False
                 if self.policy is not None:
-                    self.policy.before_step(self.stack, m)
-                command = self.stack.step(m)
-                self.counters["stack_steps"] += 1
-            if self.friction is not None:
-                command = command._replace(tau_ff=command.tau_ff + self.friction.torque(m.dq, command.tau_ff))
-        except Exception:  # the controller's fault: damping, latched, and the loop goes on
+                    self.policy.reset()
+            if self.policy is not None:
+                self.policy.before_step(self.stack, m)
+            command = self.stack.step(m)
+        if self.friction is not None:
+            command = command._replace(tau_ff=command.tau_ff + self.friction.torque(m.dq, command.tau_ff))
+        return command, len(measurements)
+
+    def _run(self, plan: tuple[list[Measurement], bool]) -> tuple[JointCommand, int] | Exception:
+        """:meth:`_step_stack` on ``plan``, or the exception it raised."""
+        try:
+            return self._step_stack(*plan)
+        except Exception as error:
+            return error
+
+    def _finish(self, outcome: tuple[JointCommand, int] | Exception, late: bool) -> JointCommand | None:
+        """Account for a step's ``outcome`` (:meth:`_run`'s): an exception is the controller's
+        fault (damping, latched; the loop goes on); a new MPC result is shown to the supervisor.
+        Returns the step's command, None if it failed or was ``late`` (discarded)."""
+        if isinstance(outcome, Exception):
             self.counters["controller_errors"] += 1
-            sup.controller_failed()
+            self.supervisor.controller_failed()
+            return None
+        command, steps = outcome
+        self.counters["stack_steps"] += steps
+        latest = self.stack.last_command
+        mpc = None if latest is None else latest.mpc
+        if mpc is not None and mpc is not self._last_mpc:
+            self._last_mpc, self.mpc_solved = mpc, True
+            status = QPStatus.LATE if late and mpc.ok else mpc.status
+            self.counters[f"mpc_{status.value}"] += 1
+            self.supervisor.mpc_update(mpc.ok and not late)
+        if late:
             return None
         self._last_desired = command
         return command
 
-    def tick(self, t_s: float) -> bytes:
-        """The CMD datagram to send at ``t_s`` (see the module docstring)."""
-        self.counters["ticks"] += 1
-        steps = self.counters["stack_steps"]
-        t0 = time.perf_counter_ns()
-        self.supervisor.tick(t_s)
-        desired = self._desired(t_s)
-        t1 = time.perf_counter_ns()
-        self.stepped = self.counters["stack_steps"] > steps
-        self.mpc_solved = False
-        if self.stepped:
-            latest = self.stack.last_command
-            mpc = None if latest is None else latest.mpc
-            self.mpc_solved, self._last_mpc = mpc is not self._last_mpc, mpc
-            if self.mpc_solved and mpc is not None:
-                self.counters[f"mpc_{mpc.status.value}"] += 1
-                self.supervisor.mpc_update(mpc.ok)
+    def tick(self, t_s: float) -> bytes | None:
+        """The CMD datagram to send at ``t_s`` (see the module docstring); None when the tick's step
+        ran past its deadline and :meth:`overdue` sent the tick's frame instead."""
+        with self._lock:
+            self.counters["ticks"] += 1
+            t0 = time.perf_counter_ns()
+            self.supervisor.tick(t_s)
+            self.mpc_solved = self.stepped = False
+            plan = self._plan()
+            self._overdue = False
+            if plan is not None:
+                self._stepping_since, self._step_start_ns = (None if plan[1] else t_s), time.monotonic_ns()
+        outcome = None if plan is None else self._run(plan)  # outside the lock: overdue() may run
+        with self._lock:
+            self._stepping_since, late = None, self._overdue
+            desired = self._last_desired if plan is None else self._finish(outcome, late)
+            self.stepped = plan is not None and not isinstance(outcome, Exception)
+            t1 = time.perf_counter_ns()
+            self.stage_ns["stack"] = (t1 - t0) if plan is not None else 0
+            if late:
+                return None
+            return self._frame(t_s, desired, t1)
+
+    def overdue(
+        self, t_s: float, period_s: float | None = None, after_s: float = 0.0, receive=None, received=None
+    ) -> bytes | None:
+        """The frame to send at ``t_s`` while a stack step that began at least ``after_s`` [s] ago
+        is still running (called from another thread): the last command the stack made, through
+        the gate; None when no such step runs.
+
+        Args:
+            t_s: now [s].
+            period_s: the time since the caller's previous call [s], shown to the supervisor as a
+                loop period (a stalled process must not send a pre-stall command); None: not shown.
+            after_s: how long a step may run before its frame is overdue [s].
+            receive: called while a step is overdue for the datagrams that arrived (e.g.
+                :meth:`deploy.transport.UdpEndpoint.receive_all`), each checked by
+                :meth:`on_state` before the gate, so that the supervisor judges the robot's newest
+                state, not the one the step began with; None: none read.
+            received: called with each such datagram and its verdict (e.g. to log it).
+
+        A step running longer than ``mpc_failures_max`` MPC periods after its tick is a controller
+        fault (the frame is then damping).
+        """
+        with self._lock:
+            if period_s is not None:
+                self.supervisor.loop_period(period_s)
+            since = self._stepping_since
+            if since is None or time.monotonic_ns() - self._step_start_ns < after_s * 1e9:
+                return None
+            for data in receive() if receive is not None else ():
+                result = self._on_state(data, t_s)
+                if received is not None:
+                    received(data, result)
+            if not self._overdue:
+                self._overdue = True
+                self.counters["late_steps"] += 1
+            if self.supervisor.mode is Mode.ACTIVE and t_s - since > self._hold_limit_s() + 1e-9:
+                self.counters["controller_errors"] += 1  # a step that does not end: damping, latched
+                self.supervisor.controller_failed()
+            self.counters["held_frames"] += 1
+            desired = self._last_desired if self.supervisor.mode is Mode.ACTIVE else None
+            return self._frame(t_s, desired, time.perf_counter_ns())
+
+    def _frame(self, t_s: float, desired: JointCommand | None, t_gate_ns: int) -> bytes:
+        """The CMD datagram of ``desired`` at ``t_s``, through the supervisor's gate (begun at
+        ``t_gate_ns``, ``time.perf_counter_ns``)."""
         mode, command = self.supervisor.command(t_s, desired)
         t2 = time.perf_counter_ns()
-        self.stage_ns["stack"], self.stage_ns["gate"] = (t1 - t0) if self.stepped else 0, t2 - t1
+        self.stage_ns["gate"] = t2 - t_gate_ns
         self.last_command = (mode, command)
         self._seq = (self._seq + 1) % (1 << 32)
         self._sent_at[self._seq] = t_s

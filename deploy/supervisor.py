@@ -100,6 +100,9 @@ class SafetyConfig:
         mpc_budget_s: the longest an MPC update may take in a free-running loop [s]: a solution
             found later is discarded (:attr:`rfmpc.mpc.ConvexMPC.time_budget_s`), as its tick's
             deadline has passed. T_c minus the rest of the tick (about 0.5 ms).
+        step_deadline_s: the longest a stack step may run in a free-running loop before the last
+            command goes out in its place [s] (:mod:`deploy.runtime`; its own command is then
+            discarded). At least ``mpc_budget_s``, below T_b.
         mpc_failures_max: unsolved MPC updates in a row that the MPC's fallback (the last good
             forces on the legs now in stance) may cover; one more is a fault. 3 at 250 Hz is
             12 ms, half the trot's 6-step horizon.
@@ -133,6 +136,7 @@ class SafetyConfig:
     loop_stall_s: float = 0.02
     latency_max_s: float = 0.012
     mpc_budget_s: float = 0.0015
+    step_deadline_s: float = 0.0018
     mpc_failures_max: int = 3
     ramp_s: float = 1.0
     kd_safe: float = 0.5
@@ -184,6 +188,8 @@ class SafetyConfig:
             (self.state_timeout_s >= self.bridge_period_s, "state_timeout_s must be >= bridge_period_s"),
             (self.loop_stall_s >= self.control_period_s, "loop_stall_s must be >= control_period_s"),
             (self.mpc_budget_s <= self.control_period_s, "mpc_budget_s must be <= control_period_s"),
+            (self.mpc_budget_s <= self.step_deadline_s, "step_deadline_s must be >= mpc_budget_s"),
+            (self.step_deadline_s < self.bridge_period_s, "step_deadline_s must be < bridge_period_s"),
             (float(self.mpc_failures_max).is_integer(), "mpc_failures_max must be a whole number"),
         )  # fmt: skip
         for holds, message in rules:

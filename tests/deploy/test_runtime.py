@@ -4,6 +4,7 @@ are actually sent."""
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import replace
 
@@ -25,18 +26,19 @@ T_B = 0.001  # one STATE frame and one control tick per 1 kHz physics step here
 class Loop:
     """A SimRobot and a ControllerRuntime in lockstep: a control tick (and a STATE frame) every
     ``period_steps`` physics steps; ``sent`` records (t, mode) of every CMD frame the controller
-    sent. The stack is the walking trot ramping to ``vx_mps`` with ``stack_changes``, or ``config``."""
+    sent (a tick's own, or a deadline thread's). The stack is the walking trot
+    ramping to ``vx_mps`` with ``stack_changes``, or ``config``; ``safety`` is the supervisor's."""
 
     def __init__(
         self, vx_mps: float = 0.5, faults: tuple = (), policy=None, config=None, period_steps: int = 1,
-        **stack_changes,
+        safety: SafetyConfig = SAFETY, **stack_changes,
     ) -> None:  # fmt: skip
         self.robot = SimRobot(FirmwareConfig(), seed=0, faults=faults)
         self.state = self.robot.reset()
         stand = FrameDecoder(MSG_STATE).decode(self.state).frame.q
         if config is None:
             config = preset("walking_trot", reference=RampSpec(vx_mps=vx_mps), **stack_changes)
-        self.supervisor = SafetySupervisor(SAFETY, stand)
+        self.supervisor = SafetySupervisor(safety, stand)
         self.runtime = ControllerRuntime(LocomotionStack.from_config(config), self.supervisor, session=77,
                                          policy=policy)  # fmt: skip
         self.recorder = FrameDecoder(MSG_CMD)
@@ -59,11 +61,12 @@ class Loop:
                 self.supervisor.heartbeat(t)
                 if not self.armed:  # the operator arms as soon as the robot's state arrives
                     self.armed = self.supervisor.arm(t)
-                data = self.runtime.tick(t)
-                decoded = self.recorder.decode(data)
-                assert isinstance(decoded, Accept)
-                self.sent.append((t, decoded.frame.mode))
-                commands = [data] if link is None else self._through(link, "cmd", data, t)
+                data = self.runtime.tick(t)  # None: a deadline thread sent the tick's frames
+                for frame in [data] if data is not None else []:
+                    decoded = self.recorder.decode(frame)
+                    assert isinstance(decoded, Accept)
+                    self.sent.append((t, decoded.frame.mode))
+                    commands += [frame] if link is None else self._through(link, "cmd", frame, t)
             elif link is not None:  # between ticks, delayed commands still arrive when due
                 commands = self._through(link, "cmd", None, t)
             for command in commands if not drop_command(t) else []:
@@ -232,6 +235,101 @@ def test_a_solve_past_its_deadline_is_discarded_every_tick_still_sends_and_a_run
     fault_tick = modes.index(MODE_DAMP)
     assert all(mode == MODE_DAMP for mode in modes[fault_tick:])
     assert loop.trace()[:, 3].min() > 0.15  # it stood through the first stalls
+
+
+class StalledMPC:
+    """MPC updates (the calls ``stalled`` of the compiled tick) that block the loop's tick. Meanwhile
+    a thread plays the free-running loop's deadline thread: once per tick period from the blocked
+    tick on, it steps the robot (its physics goes on), reads the robot's new state (``live``; else
+    none) and sends the runtime's overdue frame, ``frames`` times, and then releases the update.
+    ``held`` lists, per stall, the frames sent while it blocked."""
+
+    def __init__(self, monkeypatch, loop: Loop, stalled: set[int], frames: int = 3, live: bool = True):
+        import rfmpc.locomotion
+
+        self.loop, self.calls, self.stalled, self.frames, self.live = loop, 0, stalled, frames, live
+        self.held: list[list] = []
+        self.too_soon: list[bytes | None] = []
+        self._compiled_tick = rfmpc.locomotion.periodic_tick
+        monkeypatch.setattr(rfmpc.locomotion, "periodic_tick", self._mpc_tick)
+
+    def _mpc_tick(self, *args):
+        self.calls += 1
+        if self.calls in self.stalled:
+            release = threading.Event()
+            deadline = threading.Thread(target=self._deadline, args=(release,))
+            deadline.start()
+            assert release.wait(timeout=60.0)
+            deadline.join()
+        return self._compiled_tick(*args)
+
+    def _deadline(self, release: threading.Event) -> None:
+        loop, held = self.loop, []
+        self.too_soon.append(loop.runtime.overdue(loop.robot.t_s, T_B, after_s=60.0))  # begun < 60 s ago
+        for _ in range(self.frames):
+            loop.state = loop.robot.step()
+            receive = (lambda: [loop.state]) if self.live else None
+            data = loop.runtime.overdue(loop.robot.t_s, T_B, receive=receive)
+            frame = FrameDecoder(MSG_CMD).decode(data).frame
+            held.append(frame)
+            loop.sent.append((loop.robot.t_s, frame.mode))
+            loop.robot.receive(data)
+        self.held.append(held)
+        release.set()
+
+
+def test_a_step_past_its_deadline_has_its_frames_sent_on_time_and_its_result_discarded(monkeypatch):
+    """C2, the frames on time: MPC updates blocked while three tick deadlines pass. At each, the
+    deadline thread gets a frame from the runtime while the solve is still blocked: ACTIVE, the
+    last command the stack made. The late step's command is discarded (its tick sends nothing of
+    its own) and its MPC result counts as LATE. Three such updates in a row are covered; the fourth
+    latches SOLVER, and only damping follows."""
+    limit = SAFETY.mpc_failures_max
+    loop = Loop()
+    stall = StalledMPC(monkeypatch, loop, set(range(100, 100 + limit)) | set(range(200, 201 + limit)))
+    loop.run(1.0 + 150 * 0.004)  # the ramp, then 150 MPC updates: the first stalls are past
+    counters = loop.runtime.counters
+    assert stall.calls > 100 + limit and counters["mpc_late"] == limit and not loop.supervisor.faults
+    assert stall.too_soon == [None] * limit
+    assert counters["late_steps"] == limit and counters["held_frames"] == 3 * limit
+    ticks = round((1.0 + 150 * 0.004) / T_B)
+    assert len(loop.sent) == ticks - limit + 3 * limit  # the late ticks' frames came from the deadline thread
+    assert np.all(np.diff([t for t, _ in loop.sent]) > 0.0)  # one frame per physics step: none missed
+    first_active = next(k for k, (_, mode) in enumerate(loop.sent) if mode == MODE_ACTIVE)
+    assert all(mode == MODE_ACTIVE for _, mode in loop.sent[first_active:])
+    for held in stall.held:  # one command, held: the one made before the stall
+        assert all(np.array_equal(frame.tau_ff, held[0].tau_ff) for frame in held)
+        assert np.abs(held[0].tau_ff).max() > 0.1 and {frame.mode for frame in held} == {MODE_ACTIVE}
+    while not loop.supervisor.faults and stall.calls <= 210 + limit:
+        loop.run(T_B)
+    assert loop.supervisor.faults == Fault.SOLVER and stall.calls == 200 + limit
+    loop.run(0.1)
+    modes = [mode for _, mode in loop.sent[first_active:]]
+    assert all(mode == MODE_DAMP for mode in modes[modes.index(MODE_DAMP) :])
+    assert loop.trace()[:, 3].min() > 0.15  # it stood through the first stalls
+
+
+@pytest.mark.parametrize("live", [True, False], ids=["states-read", "states-unread"])
+def test_a_step_that_does_not_end_has_its_held_frames_stop_at_the_first_limit(monkeypatch, live):
+    """A step blocked for 30 tick deadlines. With the robot's states read by the deadline thread,
+    its frames hold the last command for ``mpc_failures_max`` MPC periods (12 ms): then CONTROLLER.
+    With none read, they stop when the newest state is older than the state timeout (6 ms):
+    STATE_STALE. Then they are damping, latched."""
+    loop = Loop()
+    stall = StalledMPC(monkeypatch, loop, {100}, frames=30, live=live)
+    loop.run(1.0 + 120 * 0.004)
+    assert loop.supervisor.faults == (Fault.CONTROLLER if live else Fault.STATE_STALE)
+    hold_limit_s = SAFETY.mpc_failures_max * SAFETY.control_period_s
+    active = round((hold_limit_s if live else SAFETY.state_timeout_s) / T_B)
+    assert [frame.mode for frame in stall.held[0]] == [MODE_ACTIVE] * active + [MODE_DAMP] * (30 - active)
+    modes = [mode for _, mode in loop.sent]
+    assert all(mode == MODE_DAMP for mode in modes[modes.index(MODE_DAMP, 100) :])
+
+
+def test_no_frame_is_overdue_while_no_step_runs():
+    loop = Loop()
+    loop.run(1.3)
+    assert loop.runtime.overdue(1.3, T_B) is None and not loop.runtime.counters["held_frames"]
 
 
 @pytest.mark.parametrize("phase", [0, 1])

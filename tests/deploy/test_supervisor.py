@@ -217,7 +217,8 @@ def test_a_config_that_does_not_validate_is_refused():
         {"tau_max_nm": 0.0}, {"kd_safe": -0.1}, {"ramp_s": 0.5}, {"temp_warn_c": 90.0},
         {"vbus_crit_v": 22.0}, {"dq_max_radps": math.nan}, {"q_min_rad": (0.0,) * 11},
         {"q_max_rad": (-3.0,) * 12}, {"kd_max": 0.1}, {"heartbeat_timeout_s": "0.2"}, {"tilt_max_rad": 4.0},
-        {"mpc_budget_s": 0.005}, {"mpc_failures_max": 2.5}, {"mpc_failures_max": 0},
+        {"mpc_budget_s": 0.005}, {"step_deadline_s": 0.001}, {"step_deadline_s": 0.002},
+        {"mpc_failures_max": 2.5}, {"mpc_failures_max": 0},
     ):  # fmt: skip
         with pytest.raises(SafetyConfigError):
             SafetyConfig(**changes)
