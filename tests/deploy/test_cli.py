@@ -64,6 +64,7 @@ def test_sim_robot_and_run_trot_in_lockstep_as_two_processes_and_the_log_plots(t
      (["run", "--robot", "h:1", "--task", "jump"], "invalid choice"),
      (["run", "--robot", "h:1", "--seconds", "-1"], "> 0"),
      (["run", "--robot", "h:1", "--policy", "p.onnx"], "cannot load"),
+     (["run", "--robot", "h:1", "--rate-hz", "1000"], "step_deadline_s"),
      (["sim-robot", "--bind", "h:1", "--controller", "h:2", "--out", "o", "--fault", "melt"], "unknown"),
      (["sim-robot", "--bind", "h:1", "--controller", "h:2", "--out", "o", "--state-hz", "300"], "divide")],
 )  # fmt: skip
