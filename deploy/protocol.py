@@ -239,8 +239,9 @@ def _float_fields(frame, names: tuple[str, ...], shapes: tuple[tuple[int, ...], 
 
 
 def _float32_checked(values: list[float], names: tuple[str, ...]) -> list[float]:
-    """``values``, once all are finite within float32 (NaN fails the comparison)."""
-    if not all(-FLOAT32_MAX <= v <= FLOAT32_MAX for v in values):
+    """``values``, once all are finite within float32 (a NaN or an infinity makes the float64 sum
+    of at most a few hundred values not finite; only values beyond float32 make it overflow)."""
+    if not (math.isfinite(sum(values)) and -FLOAT32_MAX <= min(values) and max(values) <= FLOAT32_MAX):
         raise ProtocolError(f"{', '.join(names)} must be finite float32 values, got {values}")
     return values
 
