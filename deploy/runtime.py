@@ -24,8 +24,8 @@ frame) and sends it; it does so every period until the step ends. The stack's co
 release the GIL, so a slow solve does not hold that thread up. The late step's command is then
 discarded (:meth:`ControllerRuntime.tick` returns None), and its MPC result counts as unsolved
 (as LATE if it had solved); the next tick steps on the newest states. A step still running
-``mpc_failures_max`` MPC periods after its tick is a controller fault. The first step after
-arming, which starts the stack over (about 2 ms here), is exempt.
+``mpc_failures_max`` MPC periods after its tick is a controller fault. The first step after the
+ramp, which starts the stack over (1-3 ms here), holds the ramp's last command, the stand.
 
 Times are the controller's monotonic clock [s].
 """
@@ -39,6 +39,7 @@ from collections import Counter
 import numpy as np
 
 from deploy.protocol import (
+    MODE_ACTIVE,
     MODE_DAMP,
     MSG_STATE,
     Accept,
@@ -155,6 +156,8 @@ class ControllerRuntime:
         states, self._unstepped = self._unstepped if self._started else self._unstepped[-1:], []
         measurements = [self._measurement(state) for state in states]
         reset, self._started = not self._started, True
+        if reset and self.last_command is not None and self.last_command[0] == MODE_ACTIVE:
+            self._last_desired = self.last_command[1]  # the ramp's stand, until the stack's first command
         return measurements, reset
 
     def _hold_limit_s(self) -> float:
@@ -219,7 +222,7 @@ class ControllerRuntime:
             plan = self._plan()
             self._overdue = False
             if plan is not None:
-                self._stepping_since, self._step_start_ns = (None if plan[1] else t_s), time.monotonic_ns()
+                self._stepping_since, self._step_start_ns = t_s, time.monotonic_ns()
         outcome = None if plan is None else self._run(plan)  # outside the lock: overdue() may run
         with self._lock:
             self._stepping_since, late = None, self._overdue

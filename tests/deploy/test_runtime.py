@@ -326,6 +326,22 @@ def test_a_step_that_does_not_end_has_its_held_frames_stop_at_the_first_limit(mo
     assert all(mode == MODE_DAMP for mode in modes[modes.index(MODE_DAMP, 100) :])
 
 
+def test_the_first_step_after_the_ramp_past_its_deadline_holds_the_stand(monkeypatch):
+    """The first step, which starts the stack over, blocked past three deadlines: the deadline
+    thread's frames hold the ramp's last command, the stand with its gains, and the trot goes on."""
+    loop = Loop()
+    stall = StalledMPC(monkeypatch, loop, {1})
+    loop.run(1.2)
+    (held,) = stall.held
+    assert [frame.mode for frame in held] == [MODE_ACTIVE] * 3
+    for frame in held:
+        assert np.allclose(frame.q, loop.supervisor.stand_q, atol=1e-6) and not frame.tau_ff.any()
+        assert np.allclose(frame.kp, SAFETY.stand_kp) and np.allclose(frame.kd, SAFETY.stand_kd)
+    loop.run(1.0)
+    assert not loop.supervisor.faults and loop.runtime.counters["mpc_late"] == 1
+    assert loop.supervisor.mode is Mode.ACTIVE and loop.trace()[:, 3].min() > 0.15
+
+
 def test_no_frame_is_overdue_while_no_step_runs():
     loop = Loop()
     loop.run(1.3)
