@@ -73,7 +73,7 @@ def _one(seconds: float, period_s: float, realtime: dict, folder: Path) -> dict:
     return {"realtime": got, "period_error": summary(report.period_error_ns, period_ns),
             "compute": summary(report.compute_ns), "faults": repr(runtime.supervisor.faults),
             "overdue_frames": report.overdue_frames, "late_steps": runtime.counters["late_steps"],
-            "stages": stages}  # fmt: skip
+            "overdue_delay": summary(report.overdue_delay_ns), "stages": stages}  # fmt: skip
 
 
 def bench_loop(seconds: float, period_s: float, out_dir: Path | None = None) -> dict:
@@ -89,12 +89,13 @@ def bench_loop(seconds: float, period_s: float, out_dir: Path | None = None) -> 
     for name, r in results.items():
         rows = [("period error", r["period_error"]), ("compute", r["compute"])]
         rows += [(f"  {stage}", figures) for stage, figures in r["stages"].items()]
+        rows.append(("held frame's delay", r["overdue_delay"]))
         for what, f in rows:
             if not f["n"]:
                 continue
             print(f"{name:26s} {what:20s} {f['p50_us']:8.0f} {f['p99_us']:8.0f} {f['p99.9_us']:8.0f} "
                   f"{f['max_us']:8.0f} {f.get('misses', ''):>7}")  # fmt: skip
-        late = f"steps past the deadline: {r['late_steps']} ({r['overdue_frames']} frames of the last one)"
+        late = f"steps past the deadline: {r['late_steps']} ({r['overdue_frames']} held frames)"
         print(f"{name:26s} settings: {r['realtime'] or 'none'}; {late}; faults at the end: {r['faults']}")
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)

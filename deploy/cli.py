@@ -242,6 +242,7 @@ def _run(args, parser) -> int:
         "state_frames": runtime.decoder.counters, "runtime": dict(runtime.counters),
         "gate": dict(supervisor.counters), "realtime": realtime, "skipped": report.skipped_deadlines,
         "overdue_frames": report.overdue_frames, "deadline_errors": report.deadline_errors,
+        "overdue_delay": summary(report.overdue_delay_ns),
         "period_error": summary(report.period_error_ns, period_ns), "compute": summary(report.compute_ns),
         "stages": {name: summary(values) for name, values in report.stage_ns.items()},
         "round_trip": summary([1e9 * rtt for rtt in runtime.round_trips_s]),

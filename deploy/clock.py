@@ -23,12 +23,15 @@ MCL_CURRENT, MCL_FUTURE = 1, 2
 
 
 class PeriodicTimer:
-    """Absolute deadlines every ``period_s`` [s] from the first :meth:`wait`'s call.
+    """Absolute deadlines every ``period_s`` [s] from ``start_ns``, or from the first :meth:`wait`'s
+    call.
 
     Args:
         period_s: the period [s].
         catch_up: run late ticks back to back instead of skipping their deadlines (a simulator
             that keeps simulated time with the wall clock).
+        start_ns: the grid's origin (``time.monotonic_ns``; the first deadline is a period after
+            it); None: the first wait's call.
 
     Attributes:
         period_ns: the period [ns].
@@ -36,12 +39,12 @@ class PeriodicTimer:
         late: ticks that woke more than a period late.
     """
 
-    def __init__(self, period_s: float, catch_up: bool = False) -> None:
+    def __init__(self, period_s: float, catch_up: bool = False, start_ns: int | None = None) -> None:
         if not (isinstance(period_s, int | float) and 1e-5 <= period_s <= 10.0):
             raise ValueError(f"period_s must be in [1e-5, 10] s, got {period_s!r}")
         self.period_ns = round(period_s * 1e9)
         self.catch_up = catch_up
-        self._deadline: int | None = None
+        self._deadline: int | None = start_ns
         self.skipped = self.late = 0
 
     @property

@@ -12,12 +12,12 @@
    until ``arm_timeout_s`` and then reported;
 4. the runtime's tick makes the CMD frame, which is sent (and logged).
 
-Free-running with a ``step_deadline_s``, a second thread (:class:`DeadlineSender`) wakes once per
-period, ``step_deadline_s`` after each tick's time on the timer's grid: while a stack step that
-began at least ``step_deadline_s`` ago still runs, it sends the runtime's overdue frame (the
+Free-running with a ``step_deadline_s``, a second thread (:class:`DeadlineSender`) wakes at each
+tick's deadline, ``step_deadline_s`` after the tick's time on the timer's grid: while a stack step
+runs and no frame has gone out since that grid time, it sends the runtime's overdue frame (the
 last command; see :mod:`deploy.runtime`), after reading the STATE frames that arrived, so that
-the supervisor's checks go on. So a frame leaves every period even while a step overruns, the
-first within ``step_deadline_s`` + T of the step's start. For the run, Python's
+the supervisor's checks go on. So every period of the grid has its frame by its deadline (plus
+the thread's wake-up) even while a step overruns. For the run, Python's
 thread switch interval is :data:`SWITCH_INTERVAL_S`, so that this thread gets the interpreter
 within that interval even while the step runs Python code.
 """
@@ -52,8 +52,9 @@ class ControllerLoopSettings:
         lockstep: tick on each STATE frame, on a clock that advances one period per tick.
         lockstep_timeout_s: in lockstep, the longest wait for a STATE frame [s of wall time].
         first_state_wait_s: in lockstep, the longest wait for the robot's first state [s].
-        step_deadline_s: free-running, how long a stack step may run before the deadline thread
-            sends the last command in its place [s], below ``period_s``
+        step_deadline_s: free-running, a tick's deadline after its time on the timer's grid [s],
+            below ``period_s``: a stack step still running then has the deadline thread send the
+            last command in its place
             (:attr:`deploy.supervisor.SafetyConfig.step_deadline_s`); None: no deadline thread,
             every frame waits for its tick's step.
     """
@@ -88,6 +89,7 @@ class ControllerLoopReport:
         mpc_tick: per tick, whether the stack solved a new MPC in it.
         skipped_deadlines: deadlines the timer skipped after stalls.
         overdue_frames: frames the deadline thread sent for steps past their deadline.
+        overdue_delay_ns: per such frame, from its tick's deadline to its send [ns].
         deadline_errors: exceptions in the deadline thread (each counted, the thread goes on).
     """
 
@@ -102,6 +104,7 @@ class ControllerLoopReport:
     mpc_tick: list[bool] = field(default_factory=list)
     skipped_deadlines: int = 0
     overdue_frames: int = 0
+    overdue_delay_ns: list[int] = field(default_factory=list)
     deadline_errors: int = 0
 
 
@@ -133,23 +136,24 @@ def run_controller(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: 
 
 
 class DeadlineSender:
-    """A thread that sends a runtime's overdue frames (:meth:`deploy.runtime.ControllerRuntime.overdue`,
-    for steps running ``deadline_s`` or longer), waking ``deadline_s`` after each point of a grid of
-    period ``period_s`` from ``grid_ns`` (``time.monotonic_ns``); the run's times count from
-    ``t_start_ns``.
+    """A thread that sends a runtime's overdue frames (:meth:`deploy.runtime.ControllerRuntime.overdue`:
+    a step runs and no frame has gone out since the grid point), waking ``deadline_s`` after each
+    point of a grid of period ``period_s`` from ``grid_ns`` (``time.monotonic_ns``); the run's times
+    count from ``t_start_ns``.
 
     Attributes:
         sent: overdue frames sent.
+        delays_ns: per frame sent, from its deadline to its send [ns].
         errors: exceptions caught (the thread goes on; the loop reports them).
     """
 
     def __init__(self, runtime: ControllerRuntime, endpoint: UdpEndpoint, period_s: float, deadline_s: float,
                  grid_ns: int, t_start_ns: int, log=None) -> None:  # fmt: skip
         self.runtime, self.endpoint, self.log = runtime, endpoint, log
-        self.period_s, self.deadline_s = period_s, deadline_s
-        self.first_wake_ns = grid_ns + round(deadline_s * 1e9)
-        self.t_start_ns = t_start_ns
+        self.period_s, self.deadline_ns = period_s, round(deadline_s * 1e9)
+        self.grid_ns, self.t_start_ns = grid_ns, t_start_ns
         self.sent = self.errors = 0
+        self.delays_ns: list[int] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="rfmpc-deadline", daemon=True)
 
@@ -166,19 +170,20 @@ class DeadlineSender:
             self.log.state(time.monotonic_ns(), data, result)
 
     def _run(self) -> None:
-        timer = PeriodicTimer(self.period_s)
-        self._stop.wait(max(self.first_wake_ns - time.monotonic_ns(), 0) * 1e-9)
+        timer = PeriodicTimer(self.period_s, start_ns=self.grid_ns + self.deadline_ns)
         previous = time.monotonic_ns()
         while not self._stop.is_set():
-            timer.wait()  # the grid from the first deadline on
+            timer.wait()  # the deadline of the grid's next point
             try:
                 now = time.monotonic_ns()
                 t, period = (now - self.t_start_ns) * 1e-9, (now - previous) * 1e-9
+                point = timer.deadline_ns - self.deadline_ns
                 receive = self.endpoint.receive_all
-                data = self.runtime.overdue(t, period, self.deadline_s, receive, self._received)
+                data = self.runtime.overdue(t, period, point, receive, self._received)
                 previous = now
                 if data is not None:
                     self.endpoint.send(data)
+                    self.delays_ns.append(time.monotonic_ns() - timer.deadline_ns)
                     self.sent += 1
                     if self.log is not None:
                         self.log.command(time.monotonic_ns(), data)
@@ -227,6 +232,7 @@ def _run(runtime: ControllerRuntime, endpoint: UdpEndpoint, settings: Controller
         if sender is not None:
             sender.__exit__(None, None, None)
             report.overdue_frames, report.deadline_errors = sender.sent, sender.errors
+            report.overdue_delay_ns = sender.delays_ns
     report.skipped_deadlines = timer.skipped
     return report
 

@@ -18,9 +18,10 @@ tick. A tick:
 
 The stack steps in the calling thread, so lockstep runs are repeatable. A free-running loop also
 runs a deadline thread (:class:`deploy.controller_loop.DeadlineSender`), which calls
-:meth:`ControllerRuntime.overdue` once per period: once a step has run for longer than its
-deadline, it gets a frame with the last command the stack made (validated by the gate, as every
-frame) and sends it; it does so every period until the step ends. The stack's compiled kernels
+:meth:`ControllerRuntime.overdue` at each tick's deadline: while a step runs and no frame has gone
+out since the tick's time on the loop's grid, it gets a frame with the last command the stack made
+(validated by the gate, as every frame) and sends it; it does so every period until the step
+ends. The stack's compiled kernels
 release the GIL, so a slow solve does not hold that thread up. The late step's command is then
 discarded (:meth:`ControllerRuntime.tick` returns None), and its MPC result counts as unsolved
 (as LATE if it had solved); the next tick steps on the newest states. A step still running
@@ -97,7 +98,7 @@ class ControllerRuntime:
         self.friction, self.policy = friction, policy
         self._lock = threading.Lock()  # all but the stack's step, against :meth:`overdue`'s thread
         self._stepping_since: float | None = None  # the running step's tick [s]
-        self._step_start_ns = 0  # when it began (time.monotonic_ns)
+        self._last_frame_ns = 0  # when the latest frame was made (time.monotonic_ns)
         self._overdue = False  # the running step's tick frame went out from :meth:`overdue`
         self.stage_ns = {"stack": 0, "gate": 0, "encode": 0}
         self.stepped = self.mpc_solved = False
@@ -222,7 +223,7 @@ class ControllerRuntime:
             plan = self._plan()
             self._overdue = False
             if plan is not None:
-                self._stepping_since, self._step_start_ns = t_s, time.monotonic_ns()
+                self._stepping_since = t_s
         outcome = None if plan is None else self._run(plan)  # outside the lock: overdue() may run
         with self._lock:
             self._stepping_since, late = None, self._overdue
@@ -235,17 +236,20 @@ class ControllerRuntime:
             return self._frame(t_s, desired, t1)
 
     def overdue(
-        self, t_s: float, period_s: float | None = None, after_s: float = 0.0, receive=None, received=None
-    ) -> bytes | None:
-        """The frame to send at ``t_s`` while a stack step that began at least ``after_s`` [s] ago
-        is still running (called from another thread): the last command the stack made, through
-        the gate; None when no such step runs.
+        self, t_s: float, period_s: float | None = None, since_ns: int | None = None, receive=None,
+        received=None,
+    ) -> bytes | None:  # fmt: skip
+        """The frame to send at ``t_s`` while a stack step runs and no frame has been made since
+        ``since_ns`` (called from another thread): the last command the stack made, through the
+        gate; None when no step runs or a frame has.
 
         Args:
             t_s: now [s].
             period_s: the time since the caller's previous call [s], shown to the supervisor as a
                 loop period (a stalled process must not send a pre-stall command); None: not shown.
-            after_s: how long a step may run before its frame is overdue [s].
+            since_ns: the time from which a frame counts as on time (``time.monotonic_ns``; a
+                deadline thread: the tick's time on the loop's grid); None: any running step's
+                frame is overdue.
             receive: called while a step is overdue for the datagrams that arrived (e.g.
                 :meth:`deploy.transport.UdpEndpoint.receive_all`), each checked by
                 :meth:`on_state` before the gate, so that the supervisor judges the robot's newest
@@ -259,7 +263,7 @@ class ControllerRuntime:
             if period_s is not None:
                 self.supervisor.loop_period(period_s)
             since = self._stepping_since
-            if since is None or time.monotonic_ns() - self._step_start_ns < after_s * 1e9:
+            if since is None or (since_ns is not None and self._last_frame_ns >= since_ns):
                 return None
             for data in receive() if receive is not None else ():
                 result = self._on_state(data, t_s)
@@ -279,6 +283,7 @@ class ControllerRuntime:
         """The CMD datagram of ``desired`` at ``t_s``, through the supervisor's gate (begun at
         ``t_gate_ns``, ``time.perf_counter_ns``)."""
         mode, command = self.supervisor.command(t_s, desired)
+        self._last_frame_ns = time.monotonic_ns()
         t2 = time.perf_counter_ns()
         self.stage_ns["gate"] = t2 - t_gate_ns
         self.last_command = (mode, command)

@@ -100,9 +100,10 @@ class SafetyConfig:
         mpc_budget_s: the longest an MPC update may take in a free-running loop [s]: a solution
             found later is discarded (:attr:`rfmpc.mpc.ConvexMPC.time_budget_s`), as its tick's
             deadline has passed. T_c minus the rest of the tick (about 0.5 ms).
-        step_deadline_s: the longest a stack step may run in a free-running loop before the last
-            command goes out in its place [s] (:mod:`deploy.runtime`; its own command is then
-            discarded). At least ``mpc_budget_s``, below T_b.
+        step_deadline_s: in a free-running loop, a tick's deadline after its time on the loop's
+            grid [s]: a stack step still running then has the last command sent in its place
+            (:mod:`deploy.runtime`; its own command is then discarded). At least
+            ``mpc_budget_s``, below T_b.
         mpc_failures_max: unsolved MPC updates in a row that the MPC's fallback (the last good
             forces on the legs now in stance) may cover; one more is a fault. 3 at 250 Hz is
             12 ms, half the trot's 6-step horizon.

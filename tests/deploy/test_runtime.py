@@ -242,7 +242,9 @@ class StalledMPC:
     a thread plays the free-running loop's deadline thread: once per tick period from the blocked
     tick on, it steps the robot (its physics goes on), reads the robot's new state (``live``; else
     none) and sends the runtime's overdue frame, ``frames`` times, and then releases the update.
-    ``held`` lists, per stall, the frames sent while it blocked."""
+    ``held`` lists, per stall, the frames sent while it blocked; ``too_soon`` what the runtime gave
+    when a frame had gone out since the time asked about (the tick's own before the stall, then
+    each held one)."""
 
     def __init__(self, monkeypatch, loop: Loop, stalled: set[int], frames: int = 3, live: bool = True):
         import rfmpc.locomotion
@@ -265,11 +267,14 @@ class StalledMPC:
 
     def _deadline(self, release: threading.Event) -> None:
         loop, held = self.loop, []
-        self.too_soon.append(loop.runtime.overdue(loop.robot.t_s, T_B, after_s=60.0))  # begun < 60 s ago
+        minute_ago = time.monotonic_ns() - 60_000_000_000
+        self.too_soon.append(loop.runtime.overdue(loop.robot.t_s, T_B, minute_ago))  # the last tick's frame
         for _ in range(self.frames):
             loop.state = loop.robot.step()
             receive = (lambda: [loop.state]) if self.live else None
-            data = loop.runtime.overdue(loop.robot.t_s, T_B, receive=receive)
+            point = time.monotonic_ns()
+            data = loop.runtime.overdue(loop.robot.t_s, T_B, point, receive=receive)
+            self.too_soon.append(loop.runtime.overdue(loop.robot.t_s, None, point))  # that frame, made since
             frame = FrameDecoder(MSG_CMD).decode(data).frame
             held.append(frame)
             loop.sent.append((loop.robot.t_s, frame.mode))
@@ -290,7 +295,7 @@ def test_a_step_past_its_deadline_has_its_frames_sent_on_time_and_its_result_dis
     loop.run(1.0 + 150 * 0.004)  # the ramp, then 150 MPC updates: the first stalls are past
     counters = loop.runtime.counters
     assert stall.calls > 100 + limit and counters["mpc_late"] == limit and not loop.supervisor.faults
-    assert stall.too_soon == [None] * limit
+    assert stall.too_soon == [None] * (limit * 4)
     assert counters["late_steps"] == limit and counters["held_frames"] == 3 * limit
     ticks = round((1.0 + 150 * 0.004) / T_B)
     assert len(loop.sent) == ticks - limit + 3 * limit  # the late ticks' frames came from the deadline thread
