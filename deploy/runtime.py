@@ -21,12 +21,13 @@ runs a deadline thread (:class:`deploy.controller_loop.DeadlineSender`), which c
 :meth:`ControllerRuntime.overdue` at each tick's deadline: while a step runs and no frame has gone
 out since the tick's time on the loop's grid, it gets a frame with the last command the stack made
 (validated by the gate, as every frame) and sends it; it does so every period until the step
-ends. The stack's compiled kernels
-release the GIL, so a slow solve does not hold that thread up. The late step's command is then
-discarded (:meth:`ControllerRuntime.tick` returns None), and its MPC result counts as unsolved
-(as LATE if it had solved); the next tick steps on the newest states. A step still running
-``mpc_failures_max`` MPC periods after its tick is a controller fault. The first step after the
-ramp, which starts the stack over (1-3 ms here), holds the ramp's last command, the stand.
+ends. The stack's compiled kernels release the GIL, so a slow solve does not hold that thread up.
+The late step's command is then discarded (:meth:`ControllerRuntime.tick` returns None); its MPC
+result is the stack's, which steps on from it, and is shown to the supervisor as it came (a solve
+past the MPC's own time budget, ``mpc_budget_s``, is LATE and unsolved). The next tick steps on
+the newest states. A step still running ``mpc_failures_max`` MPC periods after its tick is a
+controller fault. The first step after the ramp, which starts the stack over (1-3 ms here), holds
+the ramp's last command, the stand.
 
 Times are the controller's monotonic clock [s].
 """
@@ -52,7 +53,6 @@ from deploy.protocol import (
     encode_command,
 )
 from deploy.supervisor import Mode, SafetySupervisor
-from rfmpc.solvers import QPStatus
 from rfmpc.stack import JointCommand, LocomotionStack, Measurement
 
 MAX_CATCH_UP = 4
@@ -192,8 +192,10 @@ class ControllerRuntime:
 
     def _finish(self, outcome: tuple[JointCommand, int] | Exception, late: bool) -> JointCommand | None:
         """Account for a step's ``outcome`` (:meth:`_run`'s): an exception is the controller's
-        fault (damping, latched; the loop goes on); a new MPC result is shown to the supervisor.
-        Returns the step's command, None if it failed or was ``late`` (discarded)."""
+        fault (damping, latched; the loop goes on); a new MPC result is shown to the supervisor
+        as it came, ``late`` or not (the stack steps on from it; a solve past the MPC's own time
+        budget is unsolved). Returns the step's command, None if it failed or was ``late``
+        (discarded: its tick's frame went out without it)."""
         if isinstance(outcome, Exception):
             self.counters["controller_errors"] += 1
             self.supervisor.controller_failed()
@@ -204,9 +206,8 @@ class ControllerRuntime:
         mpc = None if latest is None else latest.mpc
         if mpc is not None and mpc is not self._last_mpc:
             self._last_mpc, self.mpc_solved = mpc, True
-            status = QPStatus.LATE if late and mpc.ok else mpc.status
-            self.counters[f"mpc_{status.value}"] += 1
-            self.supervisor.mpc_update(mpc.ok and not late)
+            self.counters[f"mpc_{mpc.status.value}"] += 1
+            self.supervisor.mpc_update(mpc.ok)
         if late:
             return None
         self._last_desired = command

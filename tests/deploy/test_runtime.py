@@ -283,35 +283,32 @@ class StalledMPC:
         release.set()
 
 
-def test_a_step_past_its_deadline_has_its_frames_sent_on_time_and_its_result_discarded(monkeypatch):
-    """C2, the frames on time: MPC updates blocked while three tick deadlines pass. At each, the
-    deadline thread gets a frame from the runtime while the solve is still blocked: ACTIVE, the
-    last command the stack made. The late step's command is discarded (its tick sends nothing of
-    its own) and its MPC result counts as LATE. Three such updates in a row are covered; the fourth
-    latches SOLVER, and only damping follows."""
+def test_a_step_past_its_deadline_has_its_frames_sent_on_time_and_its_command_discarded(monkeypatch):
+    """C2, the frames on time: MPC updates blocked while three tick deadlines pass, three in a
+    row and then four. At each deadline, the deadline thread gets a frame from the runtime while
+    the solve is still blocked: ACTIVE, the last command the stack made. The late step's command
+    is discarded (its tick sends nothing of its own). Its MPC result, which the stack steps on
+    from, counts as it came: solved (with no time budget here; a solve past the budget is LATE,
+    the test above), so no run of late steps is a SOLVER fault, and the trot goes on."""
     limit = SAFETY.mpc_failures_max
     loop = Loop()
-    stall = StalledMPC(monkeypatch, loop, set(range(100, 100 + limit)) | set(range(200, 201 + limit)))
-    loop.run(1.0 + 150 * 0.004)  # the ramp, then 150 MPC updates: the first stalls are past
+    stalled = set(range(100, 100 + limit)) | set(range(200, 201 + limit))
+    stall = StalledMPC(monkeypatch, loop, stalled)
+    loop.run(1.0 + 250 * 0.004)  # the ramp, then 250 MPC updates: the stalls are past
     counters = loop.runtime.counters
-    assert stall.calls > 100 + limit and counters["mpc_late"] == limit and not loop.supervisor.faults
-    assert stall.too_soon == [None] * (limit * 4)
-    assert counters["late_steps"] == limit and counters["held_frames"] == 3 * limit
-    ticks = round((1.0 + 150 * 0.004) / T_B)
-    assert len(loop.sent) == ticks - limit + 3 * limit  # the late ticks' frames came from the deadline thread
+    assert stall.calls > 210 and not loop.supervisor.faults and loop.supervisor.mode is Mode.ACTIVE
+    assert counters["mpc_late"] == 0 and counters["mpc_solved"] == stall.calls
+    assert stall.too_soon == [None] * (len(stalled) * 4)
+    assert counters["late_steps"] == len(stalled) and counters["held_frames"] == 3 * len(stalled)
+    ticks = round((1.0 + 250 * 0.004) / T_B)
+    assert len(loop.sent) == ticks - len(stalled) + 3 * len(stalled)  # late ticks: the thread's frames
     assert np.all(np.diff([t for t, _ in loop.sent]) > 0.0)  # one frame per physics step: none missed
     first_active = next(k for k, (_, mode) in enumerate(loop.sent) if mode == MODE_ACTIVE)
     assert all(mode == MODE_ACTIVE for _, mode in loop.sent[first_active:])
     for held in stall.held:  # one command, held: the one made before the stall
         assert all(np.array_equal(frame.tau_ff, held[0].tau_ff) for frame in held)
         assert np.abs(held[0].tau_ff).max() > 0.1 and {frame.mode for frame in held} == {MODE_ACTIVE}
-    while not loop.supervisor.faults and stall.calls <= 210 + limit:
-        loop.run(T_B)
-    assert loop.supervisor.faults == Fault.SOLVER and stall.calls == 200 + limit
-    loop.run(0.1)
-    modes = [mode for _, mode in loop.sent[first_active:]]
-    assert all(mode == MODE_DAMP for mode in modes[modes.index(MODE_DAMP) :])
-    assert loop.trace()[:, 3].min() > 0.15  # it stood through the first stalls
+    assert loop.trace()[:, 3].min() > 0.15  # it trotted through the stalls
 
 
 @pytest.mark.parametrize("live", [True, False], ids=["states-read", "states-unread"])
@@ -343,7 +340,8 @@ def test_the_first_step_after_the_ramp_past_its_deadline_holds_the_stand(monkeyp
         assert np.allclose(frame.q, loop.supervisor.stand_q, atol=1e-6) and not frame.tau_ff.any()
         assert np.allclose(frame.kp, SAFETY.stand_kp) and np.allclose(frame.kd, SAFETY.stand_kd)
     loop.run(1.0)
-    assert not loop.supervisor.faults and loop.runtime.counters["mpc_late"] == 1
+    counters = loop.runtime.counters
+    assert not loop.supervisor.faults and counters["late_steps"] == 1 and not counters["mpc_late"]
     assert loop.supervisor.mode is Mode.ACTIVE and loop.trace()[:, 3].min() > 0.15
 
 
