@@ -73,7 +73,8 @@ def _one(seconds: float, period_s: float, realtime: dict, folder: Path) -> dict:
     return {"realtime": got, "period_error": summary(report.period_error_ns, period_ns),
             "compute": summary(report.compute_ns), "faults": repr(runtime.supervisor.faults),
             "overdue_frames": report.overdue_frames, "late_steps": runtime.counters["late_steps"],
-            "overdue_delay": summary(report.overdue_delay_ns), "stages": stages}  # fmt: skip
+            "overdue_delay": summary(report.overdue_delay_ns), "stages": stages,
+            "peaks_ms": runtime.supervisor.peaks_ms()}  # fmt: skip
 
 
 def bench_loop(seconds: float, period_s: float, out_dir: Path | None = None) -> dict:
@@ -97,6 +98,8 @@ def bench_loop(seconds: float, period_s: float, out_dir: Path | None = None) -> 
                   f"{f['max_us']:8.0f} {f.get('misses', ''):>7}")  # fmt: skip
         late = f"steps past the deadline: {r['late_steps']} ({r['overdue_frames']} held frames)"
         print(f"{name:26s} settings: {r['realtime'] or 'none'}; {late}; faults at the end: {r['faults']}")
+        peaks = ", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in r["peaks_ms"].items())
+        print(f"{name:26s} largest while armed [ms]: {peaks}")
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "bench_loop.json").write_text(json.dumps(results, indent=1) + "\n")

@@ -235,6 +235,9 @@ class SafetySupervisor:
         counters: ``clipped_torque``, ``clamped_target``, ``mpc_unsolved``, ``damping`` (ticks that
             sent damping), ``ramp``, ``active`` and one per fault kind raised (``fault_<name>``).
         refusal: why the last :meth:`arm` or :meth:`clear_faults` refused (empty when it did not).
+        peaks: the largest ``state_age_s`` (at a watchdog check), ``loop_period_s`` and
+            ``round_trip_s`` seen while armed [s], the one that tripped its limit included: how
+            close a run came to ``state_timeout_s``, ``loop_stall_s`` and ``latency_max_s``.
 
     Raises:
         SafetyConfigError: ``stand_q`` is not 12 finite angles within the joint range.
@@ -253,6 +256,7 @@ class SafetySupervisor:
         self.faults = Fault(0)
         self.counters: Counter[str] = Counter()
         self.refusal = ""
+        self.peaks = {"state_age_s": 0.0, "loop_period_s": 0.0, "round_trip_s": 0.0}
         self._state: StateFrame | None = None
         self._state_t: float | None = None
         self._imu_frozen_s = 0.0  # how long the IMU has repeated its sample while joints move [s]
@@ -361,12 +365,14 @@ class SafetySupervisor:
     def loop_period(self, period_s: float) -> None:
         """The controller's loop took ``period_s`` [s] since its last tick: beyond ``loop_stall_s``
         its plan is stale (a paused or starved process): damping, latched."""
+        self._peak("loop_period_s", period_s)
         if period_s > self.config.loop_stall_s:
             self._raise(Fault.LOOP_STALL)
 
     def round_trip(self, rtt_s: float) -> None:
         """A STATE frame acknowledged a CMD frame sent ``rtt_s`` [s] before it arrived: beyond
         ``latency_max_s``, while not disarmed, the robot acts on commands too old: damping, latched."""
+        self._peak("round_trip_s", rtt_s)
         if rtt_s > self.config.latency_max_s and self.mode is not Mode.DISARMED:
             self._raise(Fault.LATENCY)
 
@@ -381,12 +387,22 @@ class SafetySupervisor:
         if self._mpc_failures > self.config.mpc_failures_max and self.mode is not Mode.DISARMED:
             self._raise(Fault.SOLVER)
 
+    def peaks_ms(self) -> dict[str, float]:
+        """:attr:`peaks` in milliseconds, named without the unit (``state_age``, ...), for reports."""
+        return {name.removesuffix("_s"): 1e3 * value for name, value in self.peaks.items()}
+
+    def _peak(self, name: str, value_s: float) -> None:
+        if self.mode is not Mode.DISARMED and value_s > self.peaks[name]:
+            self.peaks[name] = value_s
+
     def tick(self, t_s: float) -> Fault:
         """The watchdogs at control tick ``t_s``: a state older than ``state_timeout_s`` or an e-stop
         heartbeat older than ``heartbeat_timeout_s`` is a fault while not disarmed. Returns the
         faults raised."""
         c, found = self.config, Fault(0)
         if self.mode is not Mode.DISARMED:
+            if self._state_t is not None:
+                self._peak("state_age_s", t_s - self._state_t)
             if self._state_t is None or t_s - self._state_t > c.state_timeout_s + 1e-9:
                 found |= Fault.STATE_STALE
             if self._heartbeat_t is None or t_s - self._heartbeat_t > c.heartbeat_timeout_s + 1e-9:

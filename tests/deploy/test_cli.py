@@ -16,6 +16,7 @@ import pytest
 
 from deploy.cli import main
 from deploy.log import read_log
+from deploy.supervisor import SafetyConfig
 
 
 def free_port() -> int:
@@ -43,6 +44,9 @@ def test_sim_robot_and_run_trot_in_lockstep_as_two_processes_and_the_log_plots(t
     metrics = json.loads((tmp_path / "robot" / "metrics.json").read_text())
     report = json.loads((tmp_path / "ctrl" / "report.json").read_text())
     assert metrics["survived"] and report["armed_at_s"] is not None
+    peaks = report["peaks_ms"]  # lockstep: simulated time, well inside the limits
+    assert 0.0 <= peaks["state_age"] <= 1e3 * SafetyConfig().state_timeout_s
+    assert 0.0 < peaks["round_trip"] <= 1e3 * SafetyConfig().latency_max_s
     # the robot's decoder counted as lost exactly the CMD frames its link dropped
     assert metrics["frames"]["lost"] == metrics["injected"]["drop:cmd"] > 0
     log = read_log(tmp_path / "ctrl" / "flight.mcap")

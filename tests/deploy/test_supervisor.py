@@ -294,6 +294,26 @@ def test_a_stalled_loop_and_a_long_round_trip_latch_while_armed():
         assert sup.faults == fault and is_damping(sup.command(t, wanted())) and sup.mode is Mode.DISARMED
 
 
+def test_the_peaks_are_the_largest_values_while_armed_the_one_that_tripped_included():
+    sup = SafetySupervisor(CONFIG, STAND)
+    sup.round_trip(1.0)
+    sup.loop_period(1.0)
+    assert sup.peaks == {"state_age_s": 0.0, "loop_period_s": 0.0, "round_trip_s": 0.0}  # disarmed
+    sup, t = armed()
+    for rtt, period in ((0.004, 0.0021), (0.009, 0.0019), (0.003, 0.0025)):
+        sup.round_trip(rtt)
+        sup.loop_period(period)
+    sup.command(t + 0.005, wanted())  # 5 ms after the last state
+    assert sup.peaks == pytest.approx({"state_age_s": 0.005, "loop_period_s": 0.0025, "round_trip_s": 0.009})
+    sup.command(t + CONFIG.state_timeout_s + 0.001, wanted())
+    assert sup.faults == Fault.STATE_STALE
+    sup.round_trip(0.5)
+    sup.command(t + 1.0, wanted())  # disarmed by the fault: no longer counted
+    assert sup.peaks == pytest.approx(
+        {"state_age_s": CONFIG.state_timeout_s + 0.001, "loop_period_s": 0.0025, "round_trip_s": 0.009}
+    )
+
+
 def test_unsolved_mpc_updates_are_held_up_to_the_limit_and_one_more_in_a_row_is_a_solver_fault():
     """C1, C2, C4 as the supervisor sees them: the MPC's fallback covers ``mpc_failures_max``
     unsolved updates in a row; a solved one resets the count; one more is damping, latched."""
