@@ -236,8 +236,9 @@ class SafetySupervisor:
             sent damping), ``ramp``, ``active`` and one per fault kind raised (``fault_<name>``).
         refusal: why the last :meth:`arm` or :meth:`clear_faults` refused (empty when it did not).
         peaks: the largest ``state_age_s`` (at a watchdog check), ``loop_period_s`` and
-            ``round_trip_s`` seen while armed [s], the one that tripped its limit included: how
-            close a run came to ``state_timeout_s``, ``loop_stall_s`` and ``latency_max_s``.
+            ``round_trip_s`` that passed their limits while armed [s]: how close a run came to
+            ``state_timeout_s``, ``loop_stall_s`` and ``latency_max_s`` (run with loose limits,
+            what a machine's jitter needs).
 
     Raises:
         SafetyConfigError: ``stand_q`` is not 12 finite angles within the joint range.
@@ -365,16 +366,16 @@ class SafetySupervisor:
     def loop_period(self, period_s: float) -> None:
         """The controller's loop took ``period_s`` [s] since its last tick: beyond ``loop_stall_s``
         its plan is stale (a paused or starved process): damping, latched."""
-        self._peak("loop_period_s", period_s)
         if period_s > self.config.loop_stall_s:
             self._raise(Fault.LOOP_STALL)
+        self._peak("loop_period_s", period_s)
 
     def round_trip(self, rtt_s: float) -> None:
         """A STATE frame acknowledged a CMD frame sent ``rtt_s`` [s] before it arrived: beyond
         ``latency_max_s``, while not disarmed, the robot acts on commands too old: damping, latched."""
-        self._peak("round_trip_s", rtt_s)
         if rtt_s > self.config.latency_max_s and self.mode is not Mode.DISARMED:
             self._raise(Fault.LATENCY)
+        self._peak("round_trip_s", rtt_s)
 
     def mpc_update(self, solved: bool) -> None:
         """A new MPC result, ``solved`` or not: more than ``mpc_failures_max`` unsolved in a row,
@@ -401,14 +402,14 @@ class SafetySupervisor:
         faults raised."""
         c, found = self.config, Fault(0)
         if self.mode is not Mode.DISARMED:
-            if self._state_t is not None:
-                self._peak("state_age_s", t_s - self._state_t)
             if self._state_t is None or t_s - self._state_t > c.state_timeout_s + 1e-9:
                 found |= Fault.STATE_STALE
             if self._heartbeat_t is None or t_s - self._heartbeat_t > c.heartbeat_timeout_s + 1e-9:
                 found |= Fault.HEARTBEAT
         if found:
             self._raise(found)
+        elif self._state_t is not None:
+            self._peak("state_age_s", t_s - self._state_t)
         return found
 
     # --- arming -----------------------------------------------------------------------------------

@@ -294,7 +294,7 @@ def test_a_stalled_loop_and_a_long_round_trip_latch_while_armed():
         assert sup.faults == fault and is_damping(sup.command(t, wanted())) and sup.mode is Mode.DISARMED
 
 
-def test_the_peaks_are_the_largest_values_while_armed_the_one_that_tripped_included():
+def test_the_peaks_are_the_largest_values_that_passed_while_armed():
     sup = SafetySupervisor(CONFIG, STAND)
     sup.round_trip(1.0)
     sup.loop_period(1.0)
@@ -309,9 +309,7 @@ def test_the_peaks_are_the_largest_values_while_armed_the_one_that_tripped_inclu
     assert sup.faults == Fault.STATE_STALE
     sup.round_trip(0.5)
     sup.command(t + 1.0, wanted())  # disarmed by the fault: no longer counted
-    assert sup.peaks == pytest.approx(
-        {"state_age_s": CONFIG.state_timeout_s + 0.001, "loop_period_s": 0.0025, "round_trip_s": 0.009}
-    )
+    assert sup.peaks == pytest.approx({"state_age_s": 0.005, "loop_period_s": 0.0025, "round_trip_s": 0.009})
 
 
 def test_unsolved_mpc_updates_are_held_up_to_the_limit_and_one_more_in_a_row_is_a_solver_fault():
