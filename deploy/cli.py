@@ -15,6 +15,7 @@ flight-log plots and the loop benchmark.
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import json
 import math
 import os
@@ -66,7 +67,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--seconds", type=_positive, default=10.0)
     run.add_argument("--arm", action="store_true", help="arm after the first states check out")
     run.add_argument("--rate-hz", type=_positive, default=500.0, help="CMD rate and stack servo rate [Hz]")
-    run.add_argument("--safety", type=Path, help="SafetyConfig as JSON (keys: SafetyConfig's fields)")
+    run.add_argument("--safety", help="SafetyConfig as a JSON file (keys: SafetyConfig's fields), or "
+                     "loopback-sim: the loose limits for a simulated robot on this machine")  # fmt: skip
     run.add_argument(
         "--friction", type=Path, help="friction calibration as JSON (c1_nm, c2, omega_threshold_radps)"
     )
@@ -168,6 +170,23 @@ def _load_json(path: Path, parser, what: str):
         parser.error(f"cannot read {what} {path}: {error}")
 
 
+def _safety_mapping(args, parser) -> dict:
+    """``--safety``'s mapping: the JSON file's, or :data:`deploy.supervisor.LOOPBACK_SIM_LIMITS`,
+    refused unless the robot is on a loopback address (a simulated robot on this machine)."""
+    if args.safety != "loopback-sim":
+        return _load_json(Path(args.safety), parser, "--safety")
+    from deploy.supervisor import LOOPBACK_SIM_LIMITS
+
+    host = args.robot[0]
+    try:
+        loopback = ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        loopback = host == "localhost"
+    if not loopback:
+        parser.error(f"--safety loopback-sim is for a simulated robot on this machine, not {host}")
+    return dict(LOOPBACK_SIM_LIMITS)
+
+
 def _run(args, parser) -> int:
     from deploy.calibration import CalibrationError, FrictionModel
     from deploy.clock import apply_realtime, summary
@@ -192,11 +211,7 @@ def _run(args, parser) -> int:
             parser.error(f"--policy was trained on the task {onnx.task!r}, not {args.task!r}")
         policy = PolicyDriver(onnx, (args.speed, 0.0, 0.0), args.decision_s)
     try:
-        safety = (
-            SafetyConfig.from_mapping(_load_json(args.safety, parser, "--safety"))
-            if args.safety
-            else SafetyConfig()
-        )
+        safety = SafetyConfig.from_mapping(_safety_mapping(args, parser)) if args.safety else SafetyConfig()
         friction = (
             FrictionModel.from_mapping(_load_json(args.friction, parser, "--friction"))
             if args.friction

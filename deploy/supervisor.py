@@ -214,6 +214,19 @@ class SafetyConfig:
         return cls(**mapping)
 
 
+LOOPBACK_SIM_LIMITS = {
+    "state_timeout_s": 0.1,
+    "latency_max_s": 0.2,
+    "loop_stall_s": 0.1,
+    "mpc_failures_max": 25,
+}
+"""The limits for a simulated robot on the controller's own machine (``deploy run --safety
+loopback-sim``, with ``sim-robot --watchdog-ms 100``), set from the stalls measured on a shared
+2-core VM with both ends in Python (docs/deploy.md): a state 100 ms old, a 200 ms round trip, a
+100 ms loop period, and held frames and MPC fallbacks of up to 25 MPC periods (100 ms at 250 Hz).
+Far too loose for a robot: ``deploy run`` takes them only for a robot on a loopback address."""
+
+
 def _numbers(value) -> bool:
     try:
         np.asarray(value, dtype=float)

@@ -69,6 +69,8 @@ def test_sim_robot_and_run_trot_in_lockstep_as_two_processes_and_the_log_plots(t
      (["run", "--robot", "h:1", "--seconds", "-1"], "> 0"),
      (["run", "--robot", "h:1", "--policy", "p.onnx"], "cannot load"),
      (["run", "--robot", "h:1", "--rate-hz", "1000"], "step_deadline_s"),
+     (["run", "--robot", "10.0.0.2:9101", "--safety", "loopback-sim"], "simulated robot on this machine"),
+     (["run", "--robot", "127.0.0.1:9101", "--safety", "nowhere.json"], "cannot read --safety"),
      (["sim-robot", "--bind", "h:1", "--controller", "h:2", "--out", "o", "--fault", "melt"], "unknown"),
      (["sim-robot", "--bind", "h:1", "--controller", "h:2", "--out", "o", "--state-hz", "300"], "divide")],
 )  # fmt: skip
@@ -81,11 +83,11 @@ def test_bad_arguments_are_refused_with_a_clear_message(argv, words, capsys):
 def test_a_paused_controller_is_damped_by_the_robots_watchdog_and_stays_damped(tmp_path):
     """A2, free-running: the controller process is stopped (SIGSTOP) for 0.3 s while it holds the
     stand. The robot's drivers damp after their watchdog; after SIGCONT the controller sees its own
-    stall and sends no ACTIVE frame again: it needs a re-arm. The watchdogs are set to 50 ms and
-    the stall limit to 0.1 s, so that a loaded CI machine's scheduling does not trip them first."""
+    stall and sends no ACTIVE frame again: it needs a re-arm. The controller runs with the limits
+    for a simulated robot on this machine (``--safety loopback-sim``: 0.1 s of state age and of
+    loop period) and the robot's watchdog is 50 ms, so that a loaded CI machine's scheduling does
+    not trip them first."""
     robot, ctrl = free_port(), free_port()
-    safety = tmp_path / "safety.json"
-    safety.write_text(json.dumps({"state_timeout_s": 0.05, "latency_max_s": 0.05, "loop_stall_s": 0.1}))
     server = subprocess.Popen(
         [sys.executable, "-m", "deploy", "sim-robot", "--bind", f"127.0.0.1:{robot}", "--controller",
          f"127.0.0.1:{ctrl}", "--seconds", "5", "--watchdog-ms", "50", "--wait", "600",
@@ -94,7 +96,7 @@ def test_a_paused_controller_is_damped_by_the_robots_watchdog_and_stays_damped(t
     )  # fmt: skip
     controller = subprocess.Popen(
         [sys.executable, "-m", "deploy", "run", "--robot", f"udp://127.0.0.1:{robot}", "--bind",
-         f"127.0.0.1:{ctrl}", "--task", "stand", "--seconds", "7", "--arm", "--safety", str(safety),
+         f"127.0.0.1:{ctrl}", "--task", "stand", "--seconds", "7", "--arm", "--safety", "loopback-sim",
          "--log", str(tmp_path / "ctrl")],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip

@@ -12,7 +12,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from deploy.protocol import MODE_ACTIVE, MODE_DAMP, Header, StateFrame
-from deploy.supervisor import Fault, Mode, SafetyConfig, SafetyConfigError, SafetySupervisor
+from deploy.supervisor import (
+    LOOPBACK_SIM_LIMITS,
+    Fault,
+    Mode,
+    SafetyConfig,
+    SafetyConfigError,
+    SafetySupervisor,
+)
 from rfmpc.stack import JointCommand
 from tests.fuzzing import FUZZ
 
@@ -292,6 +299,14 @@ def test_a_stalled_loop_and_a_long_round_trip_latch_while_armed():
         assert not sup.faults
         report(sup)
         assert sup.faults == fault and is_damping(sup.command(t, wanted())) and sup.mode is Mode.DISARMED
+
+
+def test_the_loopback_sim_limits_validate_and_hold_up_to_100_ms():
+    config = SafetyConfig.from_mapping(LOOPBACK_SIM_LIMITS)
+    assert config.mpc_failures_max * config.control_period_s == pytest.approx(0.1)
+    assert (
+        config.state_timeout_s > SafetyConfig().state_timeout_s and config.kd_safe == SafetyConfig().kd_safe
+    )
 
 
 def test_the_peaks_are_the_largest_values_that_passed_while_armed():
