@@ -23,6 +23,8 @@ from rfmpc.stack import LocomotionStack, StackInputs
 
 DURATION_RANGE = 0.3
 """Stance and swing durations at +-1: +-30 % of the gait's."""
+WIDE_DURATION_RANGE = 0.6
+"""Stance and swing durations at +-1 in the ``_wide`` parameterisations: +-60 % of the gait's."""
 PHASE_RANGE = 0.05
 """Per-leg phase shift at +-1, applied once per decision: +-0.05 of the period."""
 FOOTHOLD_RANGE_M = 0.05
@@ -50,11 +52,14 @@ class ActionParameterization(Protocol):
         ...
 
 
-def _timing(stack: LocomotionStack, action: np.ndarray) -> tuple[float, float, np.ndarray]:
-    """Stance and swing durations [s] and the (4,) phase shift of action entries 0-5."""
+def _timing(
+    stack: LocomotionStack, action: np.ndarray, duration_range: float = DURATION_RANGE
+) -> tuple[float, float, np.ndarray]:
+    """Stance and swing durations [s] (the gait's times 1 + ``duration_range`` x entry) and the
+    (4,) phase shift of action entries 0-5."""
     gait = stack.config.gait
-    stance = gait.stance_s * (1.0 + DURATION_RANGE * action[0])
-    swing = gait.swing_s * (1.0 + DURATION_RANGE * action[1])
+    stance = gait.stance_s * (1.0 + duration_range * action[0])
+    swing = gait.swing_s * (1.0 + duration_range * action[1])
     return stance, swing, PHASE_RANGE * action[2:6]
 
 
@@ -90,9 +95,11 @@ class GaitFootholdBodyAction:
         stack.set_inputs(self.inputs(stack, action), t_s)
 
     @staticmethod
-    def inputs(stack: LocomotionStack, action: np.ndarray) -> StackInputs:
-        """The stack inputs of ``action`` (17,)."""
-        stance, swing, shift = _timing(stack, action)
+    def inputs(
+        stack: LocomotionStack, action: np.ndarray, duration_range: float = DURATION_RANGE
+    ) -> StackInputs:
+        """The stack inputs of ``action`` (17,), the durations scaled by ``duration_range`` at +-1."""
+        stance, swing, shift = _timing(stack, action, duration_range)
         offsets = np.zeros((4, 3))
         offsets[:, :2] = FOOTHOLD_RANGE_M * action[6:14].reshape(4, 2)
         return StackInputs(
@@ -199,11 +206,15 @@ class GaitPresetSwingAction:
 
     The swing apex sets how far each foot rises above the chord from lift-off to foothold: lower
     arcs cost less swing work, higher ones clear more. The zero action is the pure baseline on the
-    environment's own gait.
+    environment's own gait. :data:`GAIT_PRESET_SWING_WIDE` is the same action with stance and swing
+    durations of +-60 % (``duration_range``) at +-1, for gaits far faster than the preset's (push
+    recovery steps quickly).
     """
 
     name: str = "gait_preset_footholds_body_swing"
     size: int = 19
+    duration_range: float = DURATION_RANGE
+    """Entries 1 and 2 (stance and swing duration) at +-1: this fraction of the gait's, +-."""
     ranges: tuple[tuple[str, str], ...] = (
         ("0-17", "entries 0-17 of gait_preset_footholds_body"),
         ("18", "swing apex height offset about the configured apex, from each leg's next lift-off: +-0.04 m"),
@@ -215,9 +226,22 @@ class GaitPresetSwingAction:
 
     def apply(self, stack: LocomotionStack, action: np.ndarray, t_s: float) -> None:
         """See the class docstring (the preset is the environment's to set)."""
-        inputs = GaitFootholdBodyAction.inputs(stack, action[1:18])
+        inputs = GaitFootholdBodyAction.inputs(stack, action[1:18], self.duration_range)
         height = max(stack.config.swing_height_m + SWING_HEIGHT_RANGE_M * float(action[18]), 0.0)
         stack.set_inputs(replace(inputs, swing_height_m=height), t_s)
+
+
+GAIT_PRESET_SWING_WIDE = GaitPresetSwingAction(
+    name="gait_preset_footholds_body_swing_wide",
+    duration_range=WIDE_DURATION_RANGE,
+    ranges=(
+        ("0", "gait preset at the first decision, as in gait_preset_footholds_body"),
+        ("1, 2", "stance and swing duration, relative to the gait's: +-60 %"),
+        ("3-17", "entries 2-16 of gait_footholds_body"),
+        ("18", "swing apex height offset about the configured apex, from each leg's next lift-off: +-0.04 m"),
+    ),
+)
+"""19 entries: :class:`GaitPresetSwingAction` with stance and swing durations of +-60 % at +-1."""
 
 
 FLIP_STAGE_MM = (50.0, 80.0, 150.0)
@@ -326,6 +350,7 @@ ACTIONS: dict[str, ActionParameterization] = {
         GaitTimingAction(),
         GaitPresetAction(),
         GaitPresetSwingAction(),
+        GAIT_PRESET_SWING_WIDE,
         ResidualAction(),
         FlipAction(),
     )

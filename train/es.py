@@ -1,14 +1,16 @@
 """An evolution strategy over RF-MPC: a gait table conditioned on the commanded speed, learned by
-CMA-ES on the speed-sweep benchmark's own measures.
+CMA-ES on a benchmark's own measures (the speed sweep or the disturbances).
 
 ::
 
-    python -m train es --out DIR [--knots 0.2 0.5 0.8 1.1 1.4 1.6] [--generations 6]
+    python -m train es --out DIR [--task speed-sweep|disturbances] [--action NAME]
+        [--episodes-per-candidate E] [--knots 0.2 0.5 0.8 1.1 1.4 1.6] [--generations 6]
         [--population 8] [--sigma 0.4] [--seed 0] [--workers K] [--seconds 10]
         [--resume DIR/checkpoint.pkl] [--init TABLE.json]
 
 **The policy** (:class:`GaitTable`). An action of :class:`policies.actions.GaitPresetSwingAction`
-(19 entries: the gait preset, gait timing, footholds, body offsets and the swing apex height) that
+(19 entries: the gait preset, gait timing, footholds, body offsets and the swing apex height; or
+its variant with twice the timing range, :data:`policies.actions.GAIT_PRESET_SWING_WIDE`) that
 depends only on
 the commanded forward speed vx, the observation's entry :data:`COMMAND_VX_INDEX`: piecewise linear
 between the speed knots, constant beyond them, and constant within an episode. This is the shape of
@@ -20,16 +22,18 @@ shifts and the foothold residuals stay zero (a constant phase shift would drift 
 decision).
 
 **Training.** One CMA-ES (the ``cmaes`` package, bounds [-1, 1]) per knot, all in lockstep: every
-generation each asks for ``--population`` candidates, and each candidate runs one benchmark
-episode (``train.benchmark.run_episode``: the ``speed-sweep`` episode at the knot's speed, 1 m/s^2
-ramp from the stand, on PyBullet with the robot's estimator and observer: the cost of transport
-needs its motors) scored by
-:func:`episode_cost`: a fall costs 10 to 20 (the earlier, the more), a surviving episode its cost of
-transport plus :data:`VELOCITY_PENALTY` per m/s of mean velocity error beyond
-:data:`VELOCITY_TOLERANCE_MPS`. The search starts at the zero action (the pure RF-MPC baseline) and
-the final table is each CMA-ES's mean. ``--init TABLE.json`` starts each knot's search at the
-values of an earlier table instead (the same knots; entries it lacks start at 0), with no preset
-probe. Episode e of a run resets with seed ``seed * 1000 + e``
+generation each asks for ``--population`` candidates, and each candidate runs E benchmark
+episodes (``train.benchmark.run_episode`` on PyBullet with the robot's estimator and observer: the
+cost of transport needs its motors). A speed-sweep episode runs at the knot's speed, 1 m/s^2 ramp
+from the stand; a disturbances episode is a draw of that benchmark (pushes, friction, mass, lateral
+and yaw commands) on the run's seed with its forward command set to the knot's speed, the same E
+draws for every candidate of a knot in a generation (:func:`_jobs`). A candidate's cost is the mean
+of :func:`episode_cost` over its episodes: a fall costs 10 to 20 (the earlier, the more), a
+surviving episode its cost of transport plus :data:`VELOCITY_PENALTY` per m/s of mean velocity
+error beyond :data:`VELOCITY_TOLERANCE_MPS`. The search starts at the cheapest pure preset at
+the knot (E episodes of each) and the final table is each CMA-ES's mean. ``--init TABLE.json``
+starts each knot's search at the values of an earlier table instead (the same knots; entries it
+lacks start at 0), with no preset probe. Episode e of a run resets with seed ``seed * 1000 + e``
 (``train.benchmark.episode_seed``), disjoint from the held-out benchmark seed 10000 for any
 ``--seed`` below 10000.
 
@@ -58,14 +62,18 @@ from pathlib import Path
 
 import numpy as np
 
-from policies.actions import GaitPresetSwingAction
+from policies.actions import GAIT_PRESET_SWING_WIDE, GaitPresetSwingAction
 from policies.export import OneLineArgumentParser
 from rfmpc.cli_args import finite_float, int_at_least, seed_int
+from train.benchmark_env import HELD_OUT_SEEDS
 
 COMMAND_VX_INDEX = 48
 """Index of the commanded forward speed vx [m/s] in a velocity env's observation (after the body
 state 16, joints 24 and gait phase 8)."""
 ACTION = GaitPresetSwingAction()
+ACTIONS = (ACTION.name, GAIT_PRESET_SWING_WIDE.name)
+"""The 19-entry parameterisations a table may act in (the same entries; the second with stance and
+swing durations of +-60 % at +-1 instead of +-30 %)."""
 TUNED_ENTRIES = (0, 1, 2, 15, 16, 17, 18)
 """Entries of the 19-entry action the evolution strategy sets: gait preset, stance and swing
 duration, velocity-command offset, body height and pitch offsets, swing apex height."""
@@ -76,7 +84,8 @@ pitch, to which the bound is sensitive (measured: at 1.4 m/s every bound candida
 ``sigma`` 0.3 on all entries fell)."""
 PRESET_ENTRIES = {"own gait": 0.0, "running_trot": 0.5, "bound": 5.0 / 6.0}
 """Entry 0 of :class:`policies.actions.GaitPresetSwingAction` that picks each pure preset (mid-range)."""
-TASK = "speed-sweep"
+TASKS = ("speed-sweep", "disturbances")
+"""The benchmarks whose episodes score the candidates."""
 BACKEND = "pybullet"
 FALL_COST = 10.0
 """Cost of a fall at the episode's end; one at the start costs twice this."""
@@ -111,6 +120,11 @@ class GaitTable:
         return self.action(float(obs[COMMAND_VX_INDEX]))
 
 
+def candidate_cost(results: list[dict], seconds: float) -> float:
+    """A candidate's cost: the mean :func:`episode_cost` of its episodes."""
+    return float(np.mean([episode_cost(result, seconds) for result in results]))
+
+
 def episode_cost(result: dict, seconds: float) -> float:
     """The cost of one ``train.benchmark.run_episode`` result (lower is better, see the module docstring)."""
     if not result["survived"]:
@@ -131,12 +145,15 @@ class ESConfig:
         out_dir: where the model, table, progress and checkpoint go.
         knots_mps: commanded speeds [m/s] of the table's knots, increasing, within the sweep's range.
         generations: CMA-ES generations (all knots in lockstep).
-        population: candidates per knot and generation (one episode each).
+        population: candidates per knot and generation.
         sigma: CMA-ES's initial step size, in action units (entries in [-1, 1]).
         seed: seeds the optimisers and the episodes' resets.
         workers: episodes run in parallel over this many processes.
         seconds: length of each episode [s].
         init: a ``table.json`` whose values start the search (None: the cheapest pure preset).
+        task: the benchmark of the episodes (:data:`TASKS`).
+        action: the parameterisation the table acts in (:data:`ACTIONS`).
+        episodes_per_candidate: episodes each candidate runs (its cost their mean).
     """
 
     out_dir: str = "runs/es"
@@ -149,8 +166,21 @@ class ESConfig:
     seconds: float = 10.0
     resume: str | None = field(default=None, compare=False)
     init: str | None = None
+    task: str = "speed-sweep"
+    action: str = ACTION.name
+    episodes_per_candidate: int = 1
 
     def __post_init__(self) -> None:
+        if self.task not in TASKS or self.action not in ACTIONS:
+            raise ValueError(
+                f"task must be one of {TASKS} and action one of {ACTIONS}, got {self.task!r}, {self.action!r}"
+            )
+        if self.seed in HELD_OUT_SEEDS:
+            raise ValueError(f"seed {self.seed} is a held-out benchmark seed {HELD_OUT_SEEDS}: use another")
+        if not (isinstance(self.episodes_per_candidate, int) and self.episodes_per_candidate >= 1):
+            raise ValueError(
+                f"episodes_per_candidate must be an integer >= 1, got {self.episodes_per_candidate!r}"
+            )
         knots = np.asarray(self.knots_mps, dtype=float)
         if knots.ndim != 1 or knots.size < 1 or not np.isfinite(knots).all() or (np.diff(knots) <= 0).any():
             raise ValueError(f"knots_mps must be increasing finite speeds, got {self.knots_mps!r}")
@@ -162,20 +192,24 @@ class ESConfig:
         if not (math.isfinite(self.sigma) and 0.0 < self.sigma <= 2.0):
             raise ValueError(f"sigma must be in (0, 2], got {self.sigma}")
         if (
-            len(self.knots_mps) * (len(PRESET_ENTRIES) + self.generations * self.population)
+            len(self.knots_mps)
+            * self.episodes_per_candidate
+            * (len(PRESET_ENTRIES) + self.generations * self.population)
             > MAX_EPISODES_PER_SEED
         ):
             raise ValueError(
-                f"knots * (3 + generations * population) must be at most {MAX_EPISODES_PER_SEED} "
-                "(the episodes of one seed)"
+                f"knots * episodes_per_candidate * (3 + generations * population) must be at most "
+                f"{MAX_EPISODES_PER_SEED} (the episodes of one seed)"
             )
 
 
-def table_from_means(knots_mps, means: list[np.ndarray]) -> GaitTable:
-    """The gait table whose :data:`TUNED_ENTRIES` at knot k are ``means[k]`` (the rest zero)."""
+def table_from_means(knots_mps, means: list[np.ndarray], action: str = ACTION.name) -> GaitTable:
+    """The gait table in ``action`` whose :data:`TUNED_ENTRIES` at knot k are ``means[k]`` (the
+    rest zero)."""
     values = np.zeros((len(knots_mps), ACTION.size))
     values[:, list(TUNED_ENTRIES)] = np.asarray(means, dtype=float)
-    return GaitTable(tuple(float(v) for v in knots_mps), tuple(map(tuple, np.clip(values, -1.0, 1.0))))
+    knots = tuple(float(v) for v in knots_mps)
+    return GaitTable(knots, tuple(map(tuple, np.clip(values, -1.0, 1.0))), action)
 
 
 def table_model(table: GaitTable, env):
@@ -217,16 +251,41 @@ def table_model(table: GaitTable, env):
 
 
 # --- training -------------------------------------------------------------------------------------
+def _conditions(config: ESConfig, vx: float, index: int) -> dict:
+    """An episode's conditions at commanded speed ``vx``: the speed alone for the speed sweep; for
+    the disturbances, draw ``index`` of the task's distribution on ``config.seed`` with its speed
+    set to ``vx``."""
+    if config.task == "speed-sweep":
+        return {"vx_mps": float(vx)}
+    from train.benchmark import BENCHMARKS, draw_conditions
+
+    benchmark = BENCHMARKS[config.task]
+    return {**draw_conditions(benchmark, benchmark.ranges, config.seed, index), "vx_mps": float(vx)}
+
+
 def _jobs(config: ESConfig, first_episode: int, candidates: list[list[np.ndarray]]) -> list[tuple]:
-    """``train.benchmark.run_episode`` jobs: candidate i of knot k at that knot's speed, episode
-    indices counting from ``first_episode`` knot by knot."""
-    jobs = []
+    """``train.benchmark.run_episode`` jobs: episode j of candidate i of knot k at that knot's
+    speed, episode indices counting from ``first_episode`` knot by knot, candidate by candidate.
+    Every candidate of a knot runs the same E drawn conditions (common random numbers: the
+    candidates are ranked on the same pushes)."""
+    jobs, per = [], config.episodes_per_candidate
     for k, vx in enumerate(config.knots_mps):
+        block = first_episode + k * len(candidates[k]) * per
+        conditions = [_conditions(config, vx, block + j) for j in range(per)]
         for i, x in enumerate(candidates[k]):
-            episode = first_episode + k * len(candidates[k]) + i
-            jobs.append((TASK, table_from_means((vx,), [x]), config.seed, episode, {"vx_mps": float(vx)},
-                         BACKEND, config.seconds))  # fmt: skip
+            for j in range(per):
+                jobs.append((config.task, table_from_means((vx,), [x], config.action), config.seed,
+                             block + i * per + j, conditions[j], BACKEND, config.seconds))  # fmt: skip
     return jobs
+
+
+def _candidate_costs(config: ESConfig, results: list[dict], knot: int, count: int) -> list[float]:
+    """The costs of knot ``knot``'s ``count`` candidates from the results of :func:`_jobs`."""
+    per = config.episodes_per_candidate
+    first = knot * count * per
+    return [
+        candidate_cost(results[first + i * per : first + (i + 1) * per], config.seconds) for i in range(count)
+    ]
 
 
 def initial_means(path: str, knots_mps) -> list[np.ndarray]:
@@ -263,9 +322,7 @@ def _new_state(config: ESConfig) -> dict:
         results = run_all(_jobs(config, 0, [starts] * len(config.knots_mps)), config.workers)
         means = []
         for k, vx in enumerate(config.knots_mps):
-            costs = [
-                episode_cost(r, config.seconds) for r in results[k * len(starts) : (k + 1) * len(starts)]
-            ]
+            costs = _candidate_costs(config, results, k, len(starts))
             best = int(np.argmin(costs))
             start.append({"knot_mps": vx, "preset": list(PRESET_ENTRIES)[best],
                           "costs": dict(zip(PRESET_ENTRIES, costs))})  # fmt: skip
@@ -299,7 +356,7 @@ def _load_state(config: ESConfig) -> dict:
 
 
 def run_generation(config: ESConfig, state: dict) -> list[dict]:
-    """Ask every knot's CMA-ES for candidates, run one episode each, tell the costs; returns the
+    """Ask every knot's CMA-ES for candidates, run their episodes, tell the costs; returns the
     generation's rows of ``progress.csv``."""
     from train.benchmark import run_all
 
@@ -311,9 +368,10 @@ def run_generation(config: ESConfig, state: dict) -> list[dict]:
     results = run_all(jobs, config.workers)
     wall = time.perf_counter() - started
     rows = []
+    per = config.episodes_per_candidate
     for k, vx in enumerate(knots):
-        batch = results[k * population : (k + 1) * population]
-        costs = [episode_cost(result, config.seconds) for result in batch]
+        batch = results[k * population * per : (k + 1) * population * per]
+        costs = _candidate_costs(config, results, k, population)
         state["optimisers"][k].tell(list(zip(candidates[k], costs)))
         survivors = [result for result in batch if result["survived"]]
         rows.append(
@@ -364,8 +422,8 @@ def train(config: ESConfig) -> GaitTable:
         summary = ", ".join(f"{r['knot_mps']:.1f}: {r['mean_cost']:.3f}" for r in rows)
         done = f"generation {state['generation']}/{config.generations}"
         print(f"{done} ({rows[0]['wall_s']:.0f} s) mean cost {summary}")
-    table = table_from_means(config.knots_mps, [opt.mean for opt in state["optimisers"]])
-    env = gymnasium.make("Panther/Trot-v0", backend=BACKEND, action=ACTION.name)
+    table = table_from_means(config.knots_mps, [opt.mean for opt in state["optimisers"]], config.action)
+    env = gymnasium.make("Panther/Trot-v0", backend=BACKEND, action=config.action)
     try:
         model = table_model(table, env)
         metadata = policy_metadata(env)
@@ -451,6 +509,12 @@ def build_parser(prog: str = "python -m train.es") -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=finite_float, default=defaults.seconds)
     p.add_argument("--resume", help="a checkpoint.pkl of an earlier run with the same settings")
     p.add_argument("--init", help="a table.json (same knots) whose values start the search")
+    p.add_argument("--task", choices=TASKS, default=defaults.task, help="the benchmark of the episodes")
+    p.add_argument("--action", choices=ACTIONS, default=defaults.action, help="the table's parameterisation")
+    p.add_argument(
+        "--episodes-per-candidate", type=int_at_least(1), default=defaults.episodes_per_candidate,
+        help="episodes per candidate (its cost their mean; every candidate of a knot on the same draws)",
+    )  # fmt: skip
     return p
 
 
@@ -468,7 +532,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m train.es") -> int
         config = ESConfig(
             out_dir=args.out, knots_mps=tuple(args.knots), generations=args.generations,
             population=args.population, sigma=args.sigma, seed=args.seed, workers=args.workers,
-            seconds=args.seconds, resume=args.resume, init=args.init,
+            seconds=args.seconds, resume=args.resume, init=args.init, task=args.task, action=args.action,
+            episodes_per_candidate=args.episodes_per_candidate,
         )  # fmt: skip
         if config.resume is not None:
             _load_state(config)  # refused before anything runs

@@ -73,7 +73,8 @@ def test_check_env_passes_with_the_gait_timing_action(backend):
 def test_an_unknown_or_malformed_parameterisation_is_refused():
     assert set(ACTIONS) == {
         "gait_footholds_body", "gait_timing", "gait_preset_footholds_body",
-        "gait_preset_footholds_body_swing", "residual", "flip_reference",
+        "gait_preset_footholds_body_swing", "gait_preset_footholds_body_swing_wide", "residual",
+        "flip_reference",
     }  # fmt: skip
     assert isinstance(action_parameterization("gait_timing"), GaitTimingAction)
     custom = GaitFootholdBodyAction()
@@ -156,6 +157,32 @@ def test_the_swing_action_is_the_preset_action_plus_a_swing_apex_each_leg_takes_
         swing.step(lower)
     np.testing.assert_allclose(controller._swing_heights, 0.03)
     for env in (swing, preset):
+        env.close()
+
+
+def test_the_wide_swing_action_doubles_the_timing_range_and_leaves_the_rest_as_the_narrow_one():
+    wide = gymnasium.make("Panther/Trot-v0", backend="srb", action="gait_preset_footholds_body_swing_wide")
+    narrow = gymnasium.make("Panther/Trot-v0", backend="srb", action="gait_preset_footholds_body_swing")
+    assert wide.action_space.shape == (19,)
+    np.testing.assert_array_equal(
+        _states(wide, np.zeros(19, np.float32)), _states(narrow, np.zeros(19, np.float32))
+    )
+    rng = np.random.default_rng(6)
+    action = np.zeros(19, dtype=np.float32)
+    action[3:19] = rng.uniform(-0.3, 0.3, 16)  # footholds, body offsets, apex; timing untouched
+    action[1], action[2] = -0.5, 0.25
+    halved = action.copy()
+    halved[1:3] *= 2.0  # the narrow range needs twice the entry for the same durations
+    np.testing.assert_allclose(_states(wide, action), _states(narrow, halved), atol=1e-6)
+    action[1:3] = (-1.0, -1.0)
+    wide.reset(seed=0)
+    for _ in range(20):  # past the start-up stance
+        wide.step(action)
+    gait = wide.unwrapped.stack.config.gait
+    controller_gait = wide.unwrapped.stack.controller.gait
+    assert controller_gait.stance_duration_s == pytest.approx(0.4 * gait.stance_s)
+    assert controller_gait.swing_duration_s == pytest.approx(0.4 * gait.swing_s)
+    for env in (wide, narrow):
         env.close()
 
 

@@ -15,7 +15,11 @@ from train.benchmark import run_episode
 from train.es import (
     COMMAND_VX_INDEX,
     TUNED_ENTRIES,
+    ESConfig,
     GaitTable,
+    _candidate_costs,
+    _jobs,
+    candidate_cost,
     episode_cost,
     initial_means,
     main,
@@ -99,6 +103,11 @@ def test_a_tiny_run_writes_its_model_and_resumes(tmp_path, capsys):
         ["--seconds", "-1"],
         ["--resume", "/no/such/checkpoint.pkl"],
         ["--generations", "200", "--population", "8"],
+        ["--generations", "40", "--population", "8", "--episodes-per-candidate", "4"],
+        ["--episodes-per-candidate", "0"],
+        ["--task", "backflip"],
+        ["--action", "residual"],
+        ["--seed", "10000"],
     ],
 )
 def test_careless_input_exits_with_status_2_and_one_line(argv, tmp_path, capsys):
@@ -124,3 +133,37 @@ def test_init_starts_the_search_at_a_saved_table_and_refuses_other_knots(tmp_pat
     with pytest.raises(SystemExit) as error:
         main([*argv[:2], "--knots", "0.5", "--init", str(init)])
     assert error.value.code == 2 and "knots" in capsys.readouterr().err
+
+
+def test_disturbance_candidates_of_a_knot_share_their_draws_at_the_knot_speed():
+    config = ESConfig(knots_mps=(-0.3, 0.8), population=4, seed=3, task="disturbances",
+                      action="gait_preset_footholds_body_swing_wide", episodes_per_candidate=3)  # fmt: skip
+    rng = np.random.default_rng(1)
+    candidates = [list(rng.uniform(-1, 1, (4, len(TUNED_ENTRIES)))) for _ in config.knots_mps]
+    jobs = _jobs(config, 24, candidates)
+    assert len(jobs) == 2 * 4 * 3
+    episodes = [job[3] for job in jobs]
+    assert episodes == list(range(24, 24 + 24))  # each its own reset seed, none reused
+    for k, vx in enumerate(config.knots_mps):
+        block = jobs[k * 12 : (k + 1) * 12]
+        draws = [job[4] for job in block]
+        assert all(d["vx_mps"] == vx and len(d["pushes"]) == 2 for d in draws)
+        for i in range(4):  # every candidate runs the same three draws, the draws differ
+            assert draws[i * 3 : i * 3 + 3] == draws[:3]
+            table = block[i * 3][1]
+            assert table.action_name == "gait_preset_footholds_body_swing_wide"
+            np.testing.assert_allclose(np.asarray(table.values)[0, list(TUNED_ENTRIES)], candidates[k][i])
+        assert draws[0]["pushes"] != draws[1]["pushes"]
+    assert jobs[0][4] != jobs[12][4]  # the knots draw apart
+    speed = _jobs(ESConfig(knots_mps=(0.4,), population=4), 0, [candidates[0]])
+    assert [job[4] for job in speed] == [{"vx_mps": 0.4}] * 4 and [job[3] for job in speed] == [0, 1, 2, 3]
+
+
+def test_a_candidate_costs_the_mean_of_its_episodes():
+    fell = {"survived": False, "fell_at_s": 5.0}
+    ok = {"survived": True, "cost_of_transport": 0.5, "mean_vel_error_mps": 0.05}
+    assert candidate_cost([fell, ok], 10.0) == pytest.approx(0.5 * (15.0 + 0.5))
+    config = ESConfig(knots_mps=(0.2, 0.6), population=4, episodes_per_candidate=2)
+    results = [ok] * 8 + [fell, ok] + [ok] * 6
+    assert _candidate_costs(config, results, 0, 4) == pytest.approx([0.5] * 4)
+    assert _candidate_costs(config, results, 1, 4) == pytest.approx([7.75, 0.5, 0.5, 0.5])
