@@ -15,10 +15,10 @@ PRETRAINED = "policies/pretrained/{}/model.onnx"
 
 
 def test_the_residual_policy_loads_and_gives_the_exported_files_action():
-    policy = OnnxPolicy(PRETRAINED.format("disturbances"))
+    policy = OnnxPolicy(PRETRAINED.format("disturbances-residual"))
     assert policy.action.name == "residual" and policy.task == "trot"
     obs = np.random.default_rng(0).uniform(-1, 1, STATE_BOUNDS.size + 24).astype(np.float32)
-    reference, _ = load_onnx_policy(PRETRAINED.format("disturbances"))
+    reference, _ = load_onnx_policy(PRETRAINED.format("disturbances-residual"))
     assert np.array_equal(policy(obs), reference(obs[None, :])[0])
 
 
@@ -34,7 +34,7 @@ class Constant:
     """A stand-in policy: always the same action for the residual parameterisation."""
 
     def __init__(self, value: float) -> None:
-        self.action = OnnxPolicy(PRETRAINED.format("disturbances")).action
+        self.action = OnnxPolicy(PRETRAINED.format("disturbances-residual")).action
         self.value = value
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -54,7 +54,7 @@ def test_a_non_finite_action_is_never_applied_and_the_run_is_the_baselines_bit_f
 
 
 def test_the_trained_residual_policy_trots_behind_the_wire_deciding_every_40_ms():
-    loop = Loop(policy=PolicyDriver(OnnxPolicy(PRETRAINED.format("disturbances")), (0.5, 0.0, 0.0)))
+    loop = Loop(policy=PolicyDriver(OnnxPolicy(PRETRAINED.format("disturbances-residual")), (0.5, 0.0, 0.0)))
     loop.run(3.5)
     trace = np.array(loop.robot.trace)
     late = trace[trace[:, 0] > 2.5]

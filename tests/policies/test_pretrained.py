@@ -16,20 +16,21 @@ from rfmpc.errors import ConfigError
 from train.benchmark import BENCHMARKS
 from train.policy_io import load_model, load_policy
 
-SHIPPED = ("disturbances", "speed-sweep")
+SHIPPED = {"disturbances": "disturbances", "disturbances-residual": "disturbances", "speed-sweep": "speed-sweep"}
+"""Each shipped policy and the benchmark it was trained and measured on."""
 
 
 def test_the_benchmark_policies_are_shipped():
     assert set(SHIPPED) <= set(names())
 
 
-@pytest.mark.parametrize("name", SHIPPED)
-def test_a_shipped_policy_is_complete_and_its_onnx_acts_as_its_zip(name):
+@pytest.mark.parametrize(("name", "task"), SHIPPED.items())
+def test_a_shipped_policy_is_complete_and_its_onnx_acts_as_its_zip(name, task):
     folder = ROOT / name
     for file in ("model.zip", "model.meta.json", "model.onnx", "MODEL_CARD.md", "metrics.json"):
         assert (folder / file).is_file(), file
     meta = json.loads((folder / "model.meta.json").read_text())
-    assert meta["env_id"] == BENCHMARKS[name].env_id
+    assert meta["env_id"] == BENCHMARKS[task].env_id
     env = gymnasium.make(meta["env_id"], backend="srb", action=meta["action"])
     act = load_policy(model_path(name), env)  # refuses a policy of other spaces
     onnx, onnx_meta = load_onnx_policy(folder / "model.onnx")
@@ -43,7 +44,7 @@ def test_a_shipped_policy_is_complete_and_its_onnx_acts_as_its_zip(name):
         np.testing.assert_allclose(onnx(probe[None])[0], expected, atol=1e-5)
         np.testing.assert_allclose(act(probe), expected, atol=1e-6)
     metrics = json.loads((folder / "metrics.json").read_text())
-    assert metrics["task"] == name and metrics["episodes"] == 100 and metrics["seed"] == 10000
+    assert metrics["task"] == task and metrics["episodes"] == 100 and metrics["seed"] == 10000
     assert metrics["backend"] == "pybullet"
 
 
