@@ -16,7 +16,11 @@ from rfmpc.errors import ConfigError
 from train.benchmark import BENCHMARKS
 from train.policy_io import load_model, load_policy
 
-SHIPPED = {"disturbances": "disturbances", "disturbances-residual": "disturbances", "speed-sweep": "speed-sweep"}
+SHIPPED = {
+    "disturbances": "disturbances",
+    "disturbances-residual": "disturbances",
+    "speed-sweep": "speed-sweep",
+}
 """Each shipped policy and the benchmark it was trained and measured on."""
 
 
